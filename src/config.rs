@@ -223,6 +223,13 @@ pub struct LoopConfig {
     pub rate_hz: u32,
     /// Telemetry silence after which the loop holds the legs and stops integrating, ms.
     pub telemetry_silence_ms: u32,
+    /// Wait allowed for the first sensor frame after start before it counts as silence, ms.
+    pub startup_grace_ms: u32,
+    /// Consecutive missed Present Position reads after which a servo counts as missing.
+    pub missed_reads: u8,
+    /// How far a present position may sit beyond the configured limits before it is a fault,
+    /// ticks.
+    pub limit_margin_ticks: u16,
 }
 
 impl Default for LoopConfig {
@@ -230,6 +237,9 @@ impl Default for LoopConfig {
         Self {
             rate_hz: 20,
             telemetry_silence_ms: 250,
+            startup_grace_ms: 1000,
+            missed_reads: 5,
+            limit_margin_ticks: 15,
         }
     }
 }
@@ -453,12 +463,36 @@ impl DaemonConfig {
                 format!("{} Hz is outside 1..=1000", self.cycle.rate_hz),
             ));
         }
-        if self.cycle.telemetry_silence_ms == 0 {
+        if !(1..=60_000).contains(&self.cycle.telemetry_silence_ms) {
             return Err(bad(
                 "loop",
                 "telemetry_silence_ms",
                 String::new(),
-                "must be positive".into(),
+                format!("{} ms is outside 1..=60000", self.cycle.telemetry_silence_ms),
+            ));
+        }
+        if self.cycle.startup_grace_ms > 60_000 {
+            return Err(bad(
+                "loop",
+                "startup_grace_ms",
+                String::new(),
+                format!("{} ms is outside 0..=60000", self.cycle.startup_grace_ms),
+            ));
+        }
+        if !(1..=100).contains(&self.cycle.missed_reads) {
+            return Err(bad(
+                "loop",
+                "missed_reads",
+                String::new(),
+                format!("{} is outside 1..=100", self.cycle.missed_reads),
+            ));
+        }
+        if self.cycle.limit_margin_ticks > 100 {
+            return Err(bad(
+                "loop",
+                "limit_margin_ticks",
+                String::new(),
+                format!("{} ticks is outside 0..=100", self.cycle.limit_margin_ticks),
             ));
         }
 

@@ -1,71 +1,175 @@
-//! The daemon's control cycle: telemetry in, controller step, clamped goals out, encoders read.
+//! The async daemon: the I/O around the sans-IO [`CycleCore`].
 //!
 //! The daemon owns a [`DxlMaster`] and a [`TelemetryClient`] over any byte streams, so it cannot
-//! tell the simulator from the prototype: only the paths it opened differ. One cycle:
+//! tell the simulator from the prototype: only the paths it opened differ. Every decision (hold,
+//! lock, which goals, which servos are missing) is the core's; the daemon only moves bytes and
+//! supplies the time. One cycle:
 //!
 //! 1. send a Heartbeat (a watchdog kick for a real board; in lockstep the simulator advances its
 //!    clock to `until_us` and answers with the sensor frame for that instant);
-//! 2. take the newest sensor frame (waiting for the one stamped `until_us` in lockstep);
-//! 3. step the controller with (host time, measurements);
-//! 4. clamp the goals to the configured joint limits and send them in ONE SYNC_WRITE;
-//! 5. read Present Positions within the cycle's bus budget (at least one READ, so bus traffic
-//!    and the next heartbeat stay ordered even over two ports).
+//! 2. take the newest sensor frame (in lockstep the one stamped `until_us`, waiting at most
+//!    [`LOCKSTEP_FRAME_WAIT`] of wall time: silence itself is judged in simulated time);
+//! 3. [`CycleCore::handle_sample`] gives the plan: Moving Speed, LED, one SYNC_WRITE of
+//!    [`ClampedGoals`];
+//! 4. read Present Positions within the cycle's bus budget and hand them to
+//!    [`CycleCore::handle_reads`].
 //!
-//! Faults never move a servo: silent telemetry or a servo alarm makes the daemon hold the legs at
-//! their present positions (clamped) until the cause clears.
+//! Real time skips missed ticks (never bursts) and counts them. [`Daemon::shutdown`] runs on
+//! every way out of [`Daemon::run`]: lock, signal, cycle limit and error.
 
 use std::sync::Arc;
 use std::time::Duration;
 
-use landing_gear_protocol::dxl::{ErrorBits, SyncWriteEntry};
+use landing_gear_protocol::ax18::{reg, Register};
+use landing_gear_protocol::dxl::SyncWriteEntry;
 use landing_gear_protocol::telemetry::LedMode;
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::time::Instant;
 
 use crate::bus::{BusError, DxlMaster, MasterConfig, PositionReadout};
 use crate::config::{DaemonConfig, SERVO_COUNT};
-use crate::controller::{Controller, ControllerError, Event, Measurements, Output, Stage};
+use crate::controller::{Controller, Measurements, Output};
+use crate::cycle::{CycleCore, CycleError, FaultCounts, HoldCauses, Plan, ServoRead, Severity};
 use crate::health::{HealthSnapshot, LinkHealth};
-use crate::safety::{ClampedGoals, JointLimits, SafetyError};
+use crate::safety::ClampedGoals;
 use crate::telemetry_client::{BoardEvent, SensorSample, TelemetryClient, TelemetryClientError};
 
-/// Control-table addresses the daemon uses beyond goals and positions.
-mod reg {
-    pub const CW_ANGLE_LIMIT: u8 = 6;
-    pub const CCW_ANGLE_LIMIT: u8 = 8;
-    pub const RETURN_DELAY_TIME: u8 = 5;
-    pub const STATUS_RETURN_LEVEL: u8 = 16;
-    pub const TORQUE_ENABLE: u8 = 24;
-    pub const MOVING_SPEED: u8 = 32;
+pub use crate::cycle::CycleEvent as DaemonEvent;
+
+/// Reply-timeout padding in lockstep: a lost reply costs at most this much wall time.
+const LOCKSTEP_TIMEOUT_PADDING: Duration = Duration::from_millis(40);
+
+/// Longest wall-clock wait for a lockstep cycle's sensor frame. The simulator answers a
+/// heartbeat within microseconds, so only a frame lost on the wire waits this long; whether the
+/// legs hold is decided by simulated time (the core's silence rule), not by this wait.
+pub const LOCKSTEP_FRAME_WAIT: Duration = Duration::from_millis(50);
+
+/// Bus silence that lets a servo's parser drop a packet swallowed by a corrupted LEN byte: an
+/// AX-18A (and the emulated one) discards a partial packet after 100 ms without a byte.
+pub const PARSER_RESYNC_GAP: Duration = Duration::from_millis(120);
+
+/// Attempts per start-up transaction: the first retry is immediate (a corrupt reply), every
+/// later one waits [`PARSER_RESYNC_GAP`] first.
+pub const STARTUP_ATTEMPTS: u8 = 8;
+
+/// Which link of the daemon.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkKind {
+    /// The Dynamixel bus.
+    Bus,
+    /// The board's telemetry link.
+    Telemetry,
 }
 
-/// Reply-timeout padding in lockstep (see [`Daemon::new`]).
-const LOCKSTEP_TIMEOUT_PADDING: Duration = Duration::from_millis(200);
+impl std::fmt::Display for LinkKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Bus => "servo bus",
+            Self::Telemetry => "telemetry",
+        })
+    }
+}
 
-/// Telemetry wait per lockstep cycle before the board counts as silent.
-const LOCKSTEP_SILENCE: Duration = Duration::from_secs(2);
+/// One EEPROM value that differs from the configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EepromMismatch {
+    /// Servo ID.
+    pub id: u8,
+    /// Register name (control table).
+    pub register: &'static str,
+    /// Value on the servo.
+    pub found: u16,
+    /// Value the configuration asks for.
+    pub expected: u16,
+}
+
+impl std::fmt::Display for EepromMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "servo {} {}: {} on the servo, {} in the configuration",
+            self.id, self.register, self.found, self.expected
+        )
+    }
+}
+
+fn join<T: std::fmt::Display>(items: &[T]) -> String {
+    items
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join("; ")
+}
 
 /// Errors of the daemon layer.
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
-    /// The servo bus failed.
+    /// The controller or the limits could not be built from the configuration.
+    #[error(transparent)]
+    Core(#[from] CycleError),
+    /// A servo bus transaction failed at start-up.
     #[error("servo bus: {0}")]
     Bus(#[from] BusError),
-    /// The telemetry link failed.
+    /// A telemetry exchange failed at start-up.
     #[error("telemetry: {0}")]
     Telemetry(#[from] TelemetryClientError),
-    /// The controller could not be built from the configuration.
-    #[error("controller: {0}")]
-    Controller(#[from] ControllerError),
-    /// The configured joint limits are inconsistent.
-    #[error("joint limits: {0}")]
-    Limits(#[from] SafetyError),
-    /// Start-up checks found servos that do not match the configuration.
-    #[error("start-up check failed: {0}")]
-    Startup(String),
-    /// Nothing arrived from the board in time (start-up; in the loop this is a hold, not an error).
+    /// Servos stayed silent through every start-up retry.
+    #[error("servos {ids:?} do not answer ({attempts} attempts each, {gap_ms} ms apart for the parser to resync)", gap_ms = PARSER_RESYNC_GAP.as_millis())]
+    ServosMissing {
+        /// The silent IDs.
+        ids: Vec<u8>,
+        /// Attempts per servo.
+        attempts: u8,
+    },
+    /// A servo answered with another model number.
+    #[error("servo {id} is model {found} (expected {expected})")]
+    WrongModel {
+        /// Servo ID.
+        id: u8,
+        /// Model number read.
+        found: u16,
+        /// Model number configured.
+        expected: u16,
+    },
+    /// EEPROM values differ from the configuration; nothing was started.
+    #[error("EEPROM differs from the configuration (run with --write-eeprom to write it): {}", join(.0))]
+    EepromMismatch(Vec<EepromMismatch>),
+    /// `--write-eeprom` wrote a value that did not read back.
+    #[error("EEPROM write did not hold: {0}")]
+    EepromWriteFailed(EepromMismatch),
+    /// A servo sits outside its configured limits at start-up; torque stays off.
+    #[error("servo {id} is at {ticks} ticks, outside the configured limits {cw}..{ccw}: move the leg into range by hand or fix the configuration")]
+    OutOfLimitsAtStartup {
+        /// Servo ID.
+        id: u8,
+        /// Present Position.
+        ticks: u16,
+        /// Configured CW limit.
+        cw: u16,
+        /// Configured CCW limit.
+        ccw: u16,
+    },
+    /// A link vanished (adapter unplugged, simulator gone).
+    #[error("{link} port {port} lost: {source}")]
+    PortLost {
+        /// Which link.
+        link: LinkKind,
+        /// The port's path as opened.
+        port: String,
+        /// What the link said.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// Nothing arrived from the board in time at start-up.
     #[error("no telemetry from the board within {0:?}")]
     Timeout(Duration),
+}
+
+impl DaemonError {
+    /// True when a link vanished.
+    pub fn is_port_lost(&self) -> bool {
+        matches!(self, Self::PortLost { .. })
+    }
 }
 
 /// How the daemon paces its cycles.
@@ -77,68 +181,31 @@ pub enum Pacing {
     Lockstep,
 }
 
-/// Something the daemon noticed, for the log, the recorder and the summary.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum DaemonEvent {
-    /// A controller event (touchdown, all legs down, lock, reset).
-    Controller(Event),
-    /// The controller entered a new stage.
-    Stage(Stage),
-    /// Telemetry silent beyond the configured time: legs held, integration stopped.
-    TelemetrySilent,
-    /// Telemetry is back; control resumes.
-    TelemetryBack,
-    /// A servo reported a hardware alarm: legs held.
-    Alarm {
-        /// Servo ID.
-        id: u8,
-        /// The alarm bits.
-        bits: ErrorBits,
-    },
-    /// Every alarm has cleared.
-    AlarmsCleared,
-    /// A non-fatal bus or link problem (timeouts are retried next cycle).
-    Fault(String),
-}
-
-impl std::fmt::Display for DaemonEvent {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Controller(Event::Touchdown(leg)) => write!(f, "touchdown {leg:?}"),
-            Self::Controller(Event::AllDown) => f.write_str("all legs down"),
-            Self::Controller(Event::Locked) => f.write_str("locked"),
-            Self::Controller(Event::Reset) => f.write_str("reset (gear lifted)"),
-            Self::Stage(s) => write!(f, "stage {s:?}"),
-            Self::TelemetrySilent => f.write_str("telemetry silent: holding legs"),
-            Self::TelemetryBack => f.write_str("telemetry back: resuming"),
-            Self::Alarm { id, bits } => write!(f, "servo {id} alarm: {bits}: holding legs"),
-            Self::AlarmsCleared => f.write_str("servo alarms cleared"),
-            Self::Fault(s) => write!(f, "fault: {s}"),
-        }
-    }
-}
-
 /// Everything one cycle produced, handed to the [`Observer`].
 #[derive(Debug)]
 pub struct CycleReport<'a> {
     /// Cycle counter.
     pub tick: u32,
-    /// Host time of the cycle (virtual in lockstep: tick * period).
+    /// Host time of the cycle (virtual in lockstep).
     pub host_time: Duration,
     /// The sensor sample used, if one was fresh.
     pub sample: Option<&'a SensorSample>,
-    /// The measurements fed to the controller (absent while holding for silence).
+    /// The measurements fed to the controller (absent while holding or without a sample).
     pub measurements: Option<&'a Measurements>,
-    /// The controller's output (absent while holding for silence).
+    /// The controller's output (absent while holding or without a sample).
     pub output: Option<&'a Output>,
-    /// The goals written to the bus this cycle, after the clamp.
-    pub goals: &'a ClampedGoals,
-    /// Whether the goals were a hold (fault or silence) rather than the controller's.
+    /// The goals written to the bus this cycle, after the clamp (`None`: nothing written).
+    pub goals: Option<&'a ClampedGoals>,
+    /// Whether the goals were a hold rather than the controller's.
     pub holding: bool,
+    /// Why the legs hold.
+    pub hold_causes: HoldCauses,
     /// Present positions read this cycle.
     pub readout: &'a PositionReadout,
     /// Live link counters.
     pub health: HealthSnapshot,
+    /// Fault counts so far (overruns, holds, servo faults).
+    pub faults: FaultCounts,
 }
 
 /// Receives what the daemon does (the recorder, the `land` summary, a live display).
@@ -163,12 +230,16 @@ impl Observer for NoObserver {
 pub struct StartupReport {
     /// (ID, model number, firmware) of each servo, index order.
     pub servos: Vec<(u8, u16, u8)>,
-    /// EEPROM values that differ from the configuration: (ID, register, found, expected).
+    /// EEPROM values that differed from the configuration: (ID, register, found, expected).
     pub eeprom_mismatches: Vec<(u8, &'static str, u16, u16)>,
-    /// Whether mismatches were written (only with the explicit flag).
+    /// Whether mismatches were written and read back (only with the explicit flag).
     pub eeprom_written: bool,
     /// Every EEPROM value read, as found on the servo: (ID, register, value).
     pub eeprom: Vec<(u8, &'static str, u16)>,
+    /// Present Position of each servo before torque-on.
+    pub positions: [Option<u16>; SERVO_COUNT],
+    /// Transactions retried during start-up.
+    pub retries: u32,
 }
 
 /// Why a run ended.
@@ -180,38 +251,65 @@ pub enum StopReason {
     Locked,
     /// The cycle limit was reached.
     CycleLimit,
+    /// The gear tipped (estimated attitude beyond 45 deg); the legs hold.
+    Tipped,
 }
 
-/// The host side of the landing gear: bus master, telemetry client and controller.
+/// Port names for messages (the daemon only sees streams).
+#[derive(Debug, Clone, Default)]
+pub struct PortNames {
+    /// The bus port's path.
+    pub bus: String,
+    /// The telemetry port's path.
+    pub telemetry: String,
+}
+
+/// The host side of the landing gear: bus master, telemetry client and the cycle core.
 pub struct Daemon<B, T> {
     bus: DxlMaster<B>,
     telemetry: TelemetryClient<T>,
-    controller: Controller,
-    limits: JointLimits,
+    core: CycleCore,
     config: DaemonConfig,
     health: Arc<LinkHealth>,
     pacing: Pacing,
     period: Duration,
-    tick: u32,
+    /// Host time at which cycle 0 would be (lockstep: start-up pauses move it on).
+    origin: Duration,
     cursor: usize,
-    present: [Option<u16>; SERVO_COUNT],
-    last_goals: ClampedGoals,
-    last_led: Option<LedMode>,
-    last_speed: Option<u16>,
-    last_stage: Stage,
-    silent: bool,
-    last_sample_at: Option<Instant>,
-    alarms: [ErrorBits; SERVO_COUNT],
+    reads: [ServoRead; SERVO_COUNT],
+    ports: PortNames,
+    lost: Option<LinkKind>,
+    last_sample: Option<SensorSample>,
 }
 
 impl<B, T> std::fmt::Debug for Daemon<B, T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Daemon")
-            .field("tick", &self.tick)
+            .field("tick", &self.core.tick())
             .field("pacing", &self.pacing)
             .field("period", &self.period)
             .finish_non_exhaustive()
     }
+}
+
+/// Retries a start-up bus call: immediately once, then after a parser-resync gap.
+macro_rules! with_resync {
+    ($self:ident, $report:ident, $call:expr) => {{
+        let mut attempt = 1u8;
+        loop {
+            match $call.await {
+                Ok(v) => break Ok(v),
+                Err(e) if e.is_retryable() && attempt < STARTUP_ATTEMPTS => {
+                    if attempt > 1 {
+                        $self.pause(PARSER_RESYNC_GAP).await?;
+                    }
+                    attempt += 1;
+                    $report.retries += 1;
+                }
+                Err(e) => break Err(e),
+            }
+        }
+    }};
 }
 
 impl<B, T> Daemon<B, T>
@@ -227,40 +325,35 @@ where
         pacing: Pacing,
         health: Arc<LinkHealth>,
     ) -> Result<Self, DaemonError> {
-        let limits = config.servos.joint_limits()?;
-        let controller = Controller::new(&config.controller, &config.kinematics)?;
+        let core = CycleCore::new(&config)?;
         let mut master_cfg = MasterConfig::from_daemon(&config);
         if pacing == Pacing::Lockstep {
-            // No simulated time passes while the daemon waits in lockstep, so a wall-clock timeout
-            // only measures host scheduling: keep it generous so a busy machine cannot make a
-            // landing depend on how fast it ran.
+            // No simulated time passes while the daemon waits in lockstep: a short wall-clock
+            // timeout only bounds what a reply lost on the wire costs.
             master_cfg.timeout_padding = master_cfg.timeout_padding.max(LOCKSTEP_TIMEOUT_PADDING);
         }
         let bus = DxlMaster::new(bus_io, master_cfg, health.clone());
         let telemetry = TelemetryClient::new(telemetry_io, health.clone());
-        // Until the first readout the safest goal is the middle of each joint's range.
-        let mid: [u16; SERVO_COUNT] = std::array::from_fn(|i| limits.cw[i] / 2 + limits.ccw[i] / 2);
-        let last_goals = limits.clamp(&mid);
         Ok(Self {
             bus,
             telemetry,
-            controller,
-            limits,
+            core,
             period: config.period(),
             config,
             health,
             pacing,
-            tick: 0,
+            origin: Duration::ZERO,
             cursor: 0,
-            present: [None; SERVO_COUNT],
-            last_goals,
-            last_led: None,
-            last_speed: None,
-            last_stage: Stage::Flight,
-            silent: false,
-            last_sample_at: None,
-            alarms: [ErrorBits::NONE; SERVO_COUNT],
+            reads: [ServoRead::NotAttempted; SERVO_COUNT],
+            ports: PortNames::default(),
+            lost: None,
+            last_sample: None,
         })
+    }
+
+    /// Names the ports in messages (a vanished port is named by its path).
+    pub fn set_port_names(&mut self, ports: PortNames) {
+        self.ports = ports;
     }
 
     /// The bus master (the recorder installs its tap here).
@@ -268,9 +361,14 @@ where
         &mut self.bus
     }
 
+    /// The cycle core (read-only).
+    pub fn core(&self) -> &CycleCore {
+        &self.core
+    }
+
     /// The controller (read-only).
     pub fn controller(&self) -> &Controller {
-        &self.controller
+        self.core.controller()
     }
 
     /// Live link counters.
@@ -283,82 +381,231 @@ where
         self.period
     }
 
-    /// Start-up checks: every configured ID answers with the configured model; EEPROM angle
-    /// limits, Return Delay Time and Status Return Level match the configuration (mismatches are
-    /// reported, and written only when `write_eeprom`); Moving Speed set; torque on.
+    fn port_lost_bus(&mut self, e: BusError) -> DaemonError {
+        self.lost = Some(LinkKind::Bus);
+        DaemonError::PortLost {
+            link: LinkKind::Bus,
+            port: self.ports.bus.clone(),
+            source: Box::new(e),
+        }
+    }
+
+    fn port_lost_telemetry(&mut self, e: TelemetryClientError) -> DaemonError {
+        self.lost = Some(LinkKind::Telemetry);
+        DaemonError::PortLost {
+            link: LinkKind::Telemetry,
+            port: self.ports.telemetry.clone(),
+            source: Box::new(e),
+        }
+    }
+
+    fn bus_error(&mut self, e: BusError) -> DaemonError {
+        match e {
+            BusError::Closed | BusError::Io(_) | BusError::WriteStalled { .. } => {
+                self.port_lost_bus(e)
+            }
+            e => DaemonError::Bus(e),
+        }
+    }
+
+    fn telemetry_error(&mut self, e: TelemetryClientError) -> DaemonError {
+        match e {
+            TelemetryClientError::Closed | TelemetryClientError::Io(_) => {
+                self.port_lost_telemetry(e)
+            }
+            e => DaemonError::Telemetry(e),
+        }
+    }
+
+    /// Lets `gap` of bus silence pass: a sleep in real time; in lockstep a heartbeat that
+    /// advances the simulator's clock by `gap` (virtual time, so no wall-clock wait decides).
+    async fn pause(&mut self, gap: Duration) -> Result<(), DaemonError> {
+        match self.pacing {
+            Pacing::Realtime => {
+                tokio::time::sleep(gap).await;
+                Ok(())
+            }
+            Pacing::Lockstep => {
+                self.origin += gap;
+                let until_us = self.origin.as_micros() as u64;
+                self.send_heartbeat(0, until_us).await?;
+                self.lockstep_sample(until_us).await?;
+                Ok(())
+            }
+        }
+    }
+
+    async fn send_heartbeat(&mut self, tick: u32, until_us: u64) -> Result<(), DaemonError> {
+        match self
+            .telemetry
+            .heartbeat(tick, (until_us & u64::from(u32::MAX)) as u32)
+            .await
+        {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.telemetry_error(e)),
+        }
+    }
+
+    async fn read_reg(&mut self, id: u8, r: &Register) -> Result<u16, BusError> {
+        if r.width == 2 {
+            Ok(self.bus.read_u16(id, r.address).await?.value)
+        } else {
+            Ok(u16::from(self.bus.read_u8(id, r.address).await?.value))
+        }
+    }
+
+    async fn write_reg(&mut self, id: u8, r: &Register, value: u16) -> Result<(), BusError> {
+        if r.width == 2 {
+            self.bus.write_u16(id, r.address, value).await?;
+        } else {
+            self.bus
+                .write_u8(id, r.address, u8::try_from(value).unwrap_or(u8::MAX))
+                .await?;
+        }
+        Ok(())
+    }
+
+    /// Start-up checks, before any torque: every configured ID answers with the configured
+    /// model (retries spaced so a servo's parser can resync; every silent servo is named);
+    /// EEPROM angle limits, Return Delay Time and Status Return Level match the configuration
+    /// (a mismatch refuses to start and lists every one; with `write_eeprom` they are written
+    /// and read back); every Present Position is read and inside the configured limits; the
+    /// goals are set to those positions; Moving Speed set; torque on.
     pub async fn startup(&mut self, write_eeprom: bool) -> Result<StartupReport, DaemonError> {
         let mut report = StartupReport::default();
         let ids = self.config.servos.ids;
+        // The master's own retries are immediate; start-up spaces its retries itself.
+        let mut cfg = self.bus.config().clone();
+        let saved_retries = cfg.retries;
+        cfg.retries = 0;
+        self.bus.set_config(cfg.clone());
+        let result = self.startup_inner(write_eeprom, &ids, &mut report).await;
+        cfg.retries = saved_retries;
+        self.bus.set_config(cfg);
+        result.map(|()| report)
+    }
+
+    async fn startup_inner(
+        &mut self,
+        write_eeprom: bool,
+        ids: &[u8; SERVO_COUNT],
+        report: &mut StartupReport,
+    ) -> Result<(), DaemonError> {
         let mut missing = Vec::new();
-        for &id in &ids {
-            match self.bus.identify(id).await {
+        for &id in ids {
+            match with_resync!(self, report, self.bus.identify(id)) {
                 Ok(r) => {
                     report
                         .servos
                         .push((id, r.value.model_number, r.value.firmware));
                     if r.value.model_number != self.config.servos.model_number {
-                        missing.push(format!(
-                            "servo {id} is model {} (expected {})",
-                            r.value.model_number, self.config.servos.model_number
-                        ));
+                        return Err(DaemonError::WrongModel {
+                            id,
+                            found: r.value.model_number,
+                            expected: self.config.servos.model_number,
+                        });
                     }
                 }
-                Err(e) => missing.push(format!("servo {id} does not answer: {e}")),
+                Err(e) if e.is_retryable() => missing.push(id),
+                Err(e) => return Err(self.bus_error(e)),
             }
         }
         if !missing.is_empty() {
-            return Err(DaemonError::Startup(missing.join("; ")));
+            return Err(DaemonError::ServosMissing {
+                ids: missing,
+                attempts: STARTUP_ATTEMPTS,
+            });
         }
+
+        let limits = *self.core.limits();
         let expected_delay = (self.config.bus.return_delay_us / 2).min(254) as u16;
         let expected_srl = u16::from(self.config.bus.status_return_level);
+        let mut mismatches = Vec::new();
         for (i, &id) in ids.iter().enumerate() {
-            let checks: [(&'static str, u8, u8, u16); 4] = [
-                ("cw_angle_limit", reg::CW_ANGLE_LIMIT, 2, self.limits.cw[i]),
-                (
-                    "ccw_angle_limit",
-                    reg::CCW_ANGLE_LIMIT,
-                    2,
-                    self.limits.ccw[i],
-                ),
-                (
-                    "return_delay_time",
-                    reg::RETURN_DELAY_TIME,
-                    1,
-                    expected_delay,
-                ),
-                (
-                    "status_return_level",
-                    reg::STATUS_RETURN_LEVEL,
-                    1,
-                    expected_srl,
-                ),
+            let checks: [(&'static Register, u16); 4] = [
+                (&reg::CW_ANGLE_LIMIT, limits.cw[i]),
+                (&reg::CCW_ANGLE_LIMIT, limits.ccw[i]),
+                (&reg::RETURN_DELAY_TIME, expected_delay),
+                (&reg::STATUS_RETURN_LEVEL, expected_srl),
             ];
-            for (name, address, width, expected) in checks {
-                let found = if width == 2 {
-                    self.bus.read_u16(id, address).await?.value
-                } else {
-                    u16::from(self.bus.read_u8(id, address).await?.value)
+            for (r, expected) in checks {
+                let found = match with_resync!(self, report, self.read_reg(id, r)) {
+                    Ok(v) => v,
+                    Err(e) => return Err(self.bus_error(e)),
                 };
-                report.eeprom.push((id, name, found));
+                report.eeprom.push((id, r.name, found));
                 if found != expected {
-                    report.eeprom_mismatches.push((id, name, found, expected));
-                    if write_eeprom {
-                        if width == 2 {
-                            self.bus.write_u16(id, address, expected).await?;
-                        } else {
-                            self.bus.write_u8(id, address, expected as u8).await?;
-                        }
-                        report.eeprom_written = true;
-                    }
+                    mismatches.push((
+                        EepromMismatch {
+                            id,
+                            register: r.name,
+                            found,
+                            expected,
+                        },
+                        r,
+                    ));
                 }
             }
         }
-        self.set_moving_speed(self.config.controller.speed_positioning)
-            .await?;
-        for &id in &ids {
-            self.bus.write_u8(id, reg::TORQUE_ENABLE, 1).await?;
+        report.eeprom_mismatches = mismatches
+            .iter()
+            .map(|(m, _)| (m.id, m.register, m.found, m.expected))
+            .collect();
+        if !mismatches.is_empty() {
+            if !write_eeprom {
+                return Err(DaemonError::EepromMismatch(
+                    mismatches.into_iter().map(|(m, _)| m).collect(),
+                ));
+            }
+            for (m, r) in &mismatches {
+                if let Err(e) = with_resync!(self, report, self.write_reg(m.id, r, m.expected)) {
+                    return Err(self.bus_error(e));
+                }
+                let back = match with_resync!(self, report, self.read_reg(m.id, r)) {
+                    Ok(v) => v,
+                    Err(e) => return Err(self.bus_error(e)),
+                };
+                if back != m.expected {
+                    return Err(DaemonError::EepromWriteFailed(EepromMismatch {
+                        found: back,
+                        ..*m
+                    }));
+                }
+            }
+            report.eeprom_written = true;
         }
-        Ok(report)
+
+        // Every Present Position before torque-on: the first hold holds here.
+        for (i, &id) in ids.iter().enumerate() {
+            let ticks = match with_resync!(self, report, self.read_reg(id, &reg::PRESENT_POSITION))
+            {
+                Ok(v) => v,
+                Err(e) => return Err(self.bus_error(e)),
+            };
+            let (cw, ccw) = (limits.cw[i], limits.ccw[i]);
+            let m = self.core.policy().limit_margin_ticks;
+            if ticks.saturating_add(m) < cw || ticks > ccw.saturating_add(m) {
+                return Err(DaemonError::OutOfLimitsAtStartup { id, ticks, cw, ccw });
+            }
+            report.positions[i] = Some(ticks);
+        }
+        self.core.handle_startup_positions(&report.positions);
+        // Goals := present (clamped) before torque-on, so torque-on holds the legs where they are.
+        if let Some(hold) = self.core.shutdown_goals() {
+            if let Err(e) = self.bus.write_goals(&hold).await {
+                return Err(self.bus_error(e));
+            }
+        }
+        let speed = self.config.controller.speed_positioning;
+        self.set_moving_speed(speed).await?;
+        self.core.note_applied(Some(speed), None);
+        for &id in ids {
+            if let Err(e) = with_resync!(self, report, self.write_reg(id, &reg::TORQUE_ENABLE, 1))
+            {
+                return Err(self.bus_error(e));
+            }
+        }
+        Ok(())
     }
 
     /// Writes one Moving Speed to all eight servos in one SYNC_WRITE.
@@ -369,23 +616,29 @@ where
             id: ids[i],
             data: &bytes,
         });
-        self.bus.sync_write(reg::MOVING_SPEED, 2, &entries).await?;
-        self.last_speed = Some(speed);
-        Ok(())
+        let r = &reg::MOVING_SPEED;
+        match self.bus.sync_write(r.address, r.width, &entries).await {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.bus_error(e)),
+        }
     }
 
     /// Prepares the board link: stream rate equal to the control rate, LED off.
     pub async fn start_telemetry(&mut self) -> Result<(), DaemonError> {
         let rate = self.config.cycle.rate_hz.min(u32::from(u16::MAX)) as u16;
-        self.telemetry.set_stream_rate(rate).await?;
-        self.telemetry.set_led(LedMode::Off).await?;
-        self.last_led = Some(LedMode::Off);
+        if let Err(e) = self.telemetry.set_stream_rate(rate).await {
+            return Err(self.telemetry_error(e));
+        }
+        if let Err(e) = self.telemetry.set_led(LedMode::Off).await {
+            return Err(self.telemetry_error(e));
+        }
+        self.core.note_applied(None, Some(LedMode::Off));
         Ok(())
     }
 
     /// Runs cycles until `stop` fires, the landing locks and `settle_after_lock` passes (when
-    /// given), or `max_cycles` is reached; then holds the legs where they are and turns the LED
-    /// off.
+    /// given), the gear tips, `max_cycles` is reached or a link fails; then, on every one of
+    /// those paths, holds the legs where they are and turns the LED off.
     pub async fn run(
         &mut self,
         observer: &mut dyn Observer,
@@ -393,118 +646,102 @@ where
         settle_after_lock: Option<Duration>,
         max_cycles: Option<u32>,
     ) -> Result<StopReason, DaemonError> {
-        let mut next = Instant::now();
+        let result = self
+            .run_inner(observer, stop, settle_after_lock, max_cycles)
+            .await;
+        self.shutdown().await;
+        result
+    }
+
+    async fn run_inner(
+        &mut self,
+        observer: &mut dyn Observer,
+        stop: &tokio::sync::watch::Receiver<bool>,
+        settle_after_lock: Option<Duration>,
+        max_cycles: Option<u32>,
+    ) -> Result<StopReason, DaemonError> {
+        let start = Instant::now();
         let mut locked_at_tick: Option<u32> = None;
         let settle_ticks =
             settle_after_lock.map(|d| (d.as_secs_f64() / self.period.as_secs_f64()).ceil() as u32);
-        let reason = loop {
+        loop {
             if *stop.borrow() {
-                break StopReason::Requested;
+                return Ok(StopReason::Requested);
             }
-            if max_cycles.is_some_and(|m| self.tick >= m) {
-                break StopReason::CycleLimit;
+            let tick = self.core.tick();
+            if max_cycles.is_some_and(|m| tick >= m) {
+                return Ok(StopReason::CycleLimit);
             }
             if let (Some(at), Some(settle)) = (locked_at_tick, settle_ticks) {
-                if self.tick >= at + settle {
-                    break StopReason::Locked;
+                if tick >= at + settle {
+                    return Ok(StopReason::Locked);
                 }
             }
+            if self.core.hold_causes().tipped {
+                return Ok(StopReason::Tipped);
+            }
             if self.pacing == Pacing::Realtime {
-                next += self.period;
+                let next = start + self.period * tick.wrapping_add(1);
                 let mut stop_rx = stop.clone();
                 tokio::select! {
                     _ = tokio::time::sleep_until(next) => {}
                     _ = stop_rx.changed() => continue,
                 }
             }
-            let locked = self.cycle(observer).await?;
-            if locked && locked_at_tick.is_none() {
-                locked_at_tick = Some(self.tick);
-            }
-        };
-        self.shutdown().await;
-        Ok(reason)
-    }
-
-    /// One control cycle. Returns whether the controller is locked.
-    pub async fn cycle(&mut self, observer: &mut dyn Observer) -> Result<bool, DaemonError> {
-        self.tick = self.tick.wrapping_add(1);
-        let host_time = self.period * self.tick;
-        let until_us = host_time.as_micros() as u64;
-        self.telemetry
-            .heartbeat(self.tick, (until_us & u64::from(u32::MAX)) as u32)
-            .await?;
-
-        let sample = self.next_sample(until_us).await?;
-        let board_time = sample.as_ref().map(|s| s.time_us);
-        if sample.is_some() && self.silent {
-            self.silent = false;
-            observer.on_event(host_time, board_time, &DaemonEvent::TelemetryBack);
-        } else if sample.is_none() && !self.silent && self.silence_exceeded() {
-            self.silent = true;
-            tracing::warn!(
-                "telemetry silent for more than {:?}: holding legs",
-                self.config.telemetry_silence()
-            );
-            observer.on_event(host_time, None, &DaemonEvent::TelemetrySilent);
-        }
-
-        let alarmed = self.alarms.iter().any(|a| !a.is_empty());
-        let mut measurements = None;
-        let mut output: Option<Output> = None;
-        if let Some(s) = &sample {
-            let m = Measurements {
-                now: host_time,
-                board_time_us: s.time_us,
-                accel: s.frame.accel,
-                gyro: s.frame.gyro,
-                fsr: s.frame.fsr,
-                range_mm: s.frame.fresh_range_mm(),
-                present_ticks: self.present,
-            };
-            let out = *self.controller.step(&m);
-            measurements = Some(m);
-            output = Some(out);
-        }
-
-        // Goals: the controller's, or a hold at the present positions while silent or alarmed.
-        // Silence or an alarm: hold where the legs are. A frame merely late this period: keep the
-        // last goals, so a jittery link does not stall the legs.
-        let holding = self.silent || alarmed;
-        let goals = match (&output, holding) {
-            (_, true) => self.hold_goals(),
-            (Some(out), false) => self.limits.clamp(&out.goals_ticks),
-            (None, false) => self.last_goals,
-        };
-
-        if let Some(out) = &output {
-            for e in out.events.iter() {
-                tracing::info!(?e, "controller event");
-                observer.on_event(host_time, board_time, &DaemonEvent::Controller(e));
-            }
-            if out.stage != self.last_stage {
-                self.last_stage = out.stage;
-                observer.on_event(host_time, board_time, &DaemonEvent::Stage(out.stage));
-            }
-            if let Some(speed) = out.moving_speed {
-                if self.last_speed != Some(speed) {
-                    self.set_moving_speed(speed).await?;
+            self.cycle(observer).await?;
+            if self.pacing == Pacing::Realtime {
+                // Skip ticks whose time has already passed: never burst to catch up.
+                let due = start + self.period * self.core.tick().wrapping_add(1);
+                let late = Instant::now().saturating_duration_since(due);
+                if !late.is_zero() {
+                    let skipped = (late.as_nanos() / self.period.as_nanos().max(1)) as u32 + 1;
+                    self.core.handle_overrun(skipped);
+                    self.drain_events(observer);
                 }
             }
-            let led = if holding { LedMode::Off } else { out.led };
-            if self.last_led != Some(led) {
-                self.telemetry.set_led(led).await?;
-                self.last_led = Some(led);
+            if self.core.is_locked() {
+                locked_at_tick.get_or_insert(self.core.tick());
+            } else {
+                locked_at_tick = None;
             }
         }
+    }
 
-        self.bus.write_goals(&goals).await?;
-        self.last_goals = goals;
+    fn drain_events(&mut self, observer: &mut dyn Observer) {
+        let now = self.origin + self.period * self.core.tick();
+        let board = self.last_sample.map(|s| s.time_us);
+        while let Some(e) = self.core.poll_event() {
+            match e.severity() {
+                Severity::Info => tracing::info!("{e}"),
+                Severity::Warn => tracing::warn!("{e}"),
+                Severity::Error => tracing::error!("{e}"),
+            }
+            observer.on_event(now, board, &e);
+        }
+    }
 
-        let budget = match self.pacing {
-            // Bus time does not pass in lockstep: read everything every cycle.
-            Pacing::Lockstep => Duration::from_secs(1),
-            Pacing::Realtime => Duration::from_micros(u64::from(self.config.bus.read_budget_us)),
+    /// One control cycle: the core's plan on the wire, the reads back into the core.
+    pub async fn cycle(&mut self, observer: &mut dyn Observer) -> Result<(), DaemonError> {
+        let tick = self.core.tick().wrapping_add(1);
+        let now = self.origin + self.period * tick;
+        let until_us = now.as_micros() as u64;
+        self.send_heartbeat(tick, until_us).await?;
+        let sample = match self.pacing {
+            Pacing::Lockstep => self.lockstep_sample(until_us).await?,
+            Pacing::Realtime => self.realtime_sample().await?,
+        };
+        if sample.is_some() {
+            self.last_sample = sample;
+        }
+        let plan = self.core.handle_sample(now, sample.as_ref());
+        self.drain_events(observer);
+        self.execute(&plan).await?;
+
+        let budget = if self.pacing == Pacing::Lockstep || plan.read_all {
+            // Bus time does not pass in lockstep; a fault asks for every servo.
+            Duration::from_secs(1)
+        } else {
+            Duration::from_micros(u64::from(self.config.bus.read_budget_us))
         };
         let readout = match self
             .bus
@@ -512,142 +749,125 @@ where
             .await
         {
             Ok(r) => r,
-            Err(e) => {
-                observer.on_event(host_time, board_time, &DaemonEvent::Fault(e.to_string()));
-                return Err(e.into());
-            }
+            Err(e) => return Err(self.bus_error(e)),
         };
         for i in 0..SERVO_COUNT {
-            if let Some(t) = readout.ticks(i) {
-                self.present[i] = Some(t);
-            }
-            if let Some(err) = &readout.failures[i] {
-                let msg = format!("servo {}: {err}", self.config.servos.ids[i]);
-                tracing::debug!("{msg}");
-                observer.on_event(host_time, board_time, &DaemonEvent::Fault(msg));
-            }
+            self.reads[i] = match (&readout.positions[i], &readout.failures[i]) {
+                (Some(r), _) => ServoRead::Position {
+                    ticks: r.value,
+                    alarms: r.alarms,
+                },
+                (None, Some(e)) => {
+                    tracing::debug!("servo {}: {e}", self.config.servos.ids[i]);
+                    ServoRead::Missed
+                }
+                (None, None) => ServoRead::NotAttempted,
+            };
         }
-        self.update_alarms(&readout, host_time, board_time, observer);
+        self.core.handle_reads(now, &self.reads);
+        self.drain_events(observer);
 
-        let locked = output.as_ref().is_some_and(|o| o.stage == Stage::Locked);
+        let stepped = sample.is_some() && !plan.holding;
         observer.on_cycle(&CycleReport {
-            tick: self.tick,
-            host_time,
+            tick: plan.tick,
+            host_time: now,
             sample: sample.as_ref(),
-            measurements: measurements.as_ref(),
-            output: output.as_ref(),
-            goals: &goals,
-            holding,
+            measurements: if stepped {
+                self.core.measurements()
+            } else {
+                None
+            },
+            output: if stepped { self.core.output() } else { None },
+            goals: plan.goals.as_ref(),
+            holding: plan.holding,
+            hold_causes: self.core.hold_causes(),
             readout: &readout,
             health: self.health.snapshot(),
+            faults: *self.core.counts(),
         });
-        Ok(locked)
+        Ok(())
     }
 
-    fn silence_exceeded(&self) -> bool {
-        if self.pacing == Pacing::Lockstep {
-            // next_sample already waited LOCKSTEP_SILENCE for this cycle's frame.
-            return true;
+    async fn execute(&mut self, plan: &Plan) -> Result<(), DaemonError> {
+        if let Some(speed) = plan.moving_speed {
+            self.set_moving_speed(speed).await?;
         }
-        match self.last_sample_at {
-            Some(t) => t.elapsed() > self.config.telemetry_silence(),
-            None => true,
-        }
-    }
-
-    /// Goals that keep every servo where it is (its last read position, else its last goal).
-    fn hold_goals(&self) -> ClampedGoals {
-        let held: [u16; SERVO_COUNT] =
-            std::array::from_fn(|i| self.present[i].unwrap_or(self.last_goals.ticks()[i]));
-        self.limits.clamp(&held)
-    }
-
-    fn update_alarms(
-        &mut self,
-        readout: &PositionReadout,
-        host_time: Duration,
-        board_time: Option<u64>,
-        observer: &mut dyn Observer,
-    ) {
-        let was_alarmed = self.alarms.iter().any(|a| !a.is_empty());
-        for (i, p) in readout.positions.iter().enumerate() {
-            let Some(p) = p else { continue };
-            if p.alarms != self.alarms[i] && !p.alarms.is_empty() {
-                let id = self.config.servos.ids[i];
-                tracing::error!("servo {id} alarm: {}", p.alarms);
-                observer.on_event(
-                    host_time,
-                    board_time,
-                    &DaemonEvent::Alarm { id, bits: p.alarms },
-                );
+        if let Some(led) = plan.led {
+            if let Err(e) = self.telemetry.set_led(led).await {
+                return Err(self.telemetry_error(e));
             }
-            self.alarms[i] = p.alarms;
         }
-        if was_alarmed && self.alarms.iter().all(|a| a.is_empty()) {
-            observer.on_event(host_time, board_time, &DaemonEvent::AlarmsCleared);
+        if let Some(goals) = &plan.goals {
+            if let Err(e) = self.bus.write_goals(goals).await {
+                return Err(self.bus_error(e));
+            }
         }
+        Ok(())
     }
 
-    /// The newest sensor sample for this cycle. Lockstep: wait for the frame stamped at or after
-    /// `until_us`. Realtime: drain what has arrived, keep the newest. `None` when nothing fresh
-    /// arrived within the silence time (lockstep) or since the last cycle (realtime).
-    async fn next_sample(&mut self, until_us: u64) -> Result<Option<SensorSample>, DaemonError> {
-        match self.pacing {
-            Pacing::Lockstep => {
-                // The simulator answers a heartbeat as soon as it has computed the period, so
-                // in lockstep silence means a board that is gone, not a slow host: wait long
-                // enough that a loaded machine cannot change the landing.
-                let wait = self.config.telemetry_silence().max(LOCKSTEP_SILENCE);
-                let deadline = Instant::now() + wait;
-                loop {
-                    match self.telemetry.next_sensor(deadline).await {
-                        Ok(s) if s.time_us >= until_us => {
-                            self.last_sample_at = Some(Instant::now());
-                            return Ok(Some(s));
-                        }
-                        Ok(_) => continue,
-                        Err(TelemetryClientError::Timeout { .. }) => return Ok(None),
-                        Err(e) => return Err(e.into()),
-                    }
-                }
-            }
-            Pacing::Realtime => {
-                // Drain what the link holds now without waiting; keep the newest frame.
-                let mut newest = None;
-                while let Some(ev) = self.telemetry.recv_ready().await? {
-                    if let BoardEvent::Sensor(s) = ev {
-                        newest = Some(s);
-                    }
-                }
-                if newest.is_some() {
-                    self.last_sample_at = Some(Instant::now());
-                }
-                Ok(newest)
+    /// Lockstep: the frame stamped at or after `until_us`, waiting at most
+    /// [`LOCKSTEP_FRAME_WAIT`]; `None` when it was lost.
+    async fn lockstep_sample(&mut self, until_us: u64) -> Result<Option<SensorSample>, DaemonError> {
+        let deadline = Instant::now() + LOCKSTEP_FRAME_WAIT;
+        loop {
+            match self.telemetry.next_sensor(deadline).await {
+                Ok(s) if s.time_us >= until_us => return Ok(Some(s)),
+                Ok(_) => continue,
+                Err(TelemetryClientError::Timeout { .. }) => return Ok(None),
+                Err(e) => return Err(self.telemetry_error(e)),
             }
         }
     }
 
-    /// Stops cleanly: the legs hold where they are (fresh present positions where readable),
-    /// the LED goes off. Errors are logged, not returned: this runs on the way out.
+    /// Real time: drain what the link holds now without waiting; keep the newest frame.
+    async fn realtime_sample(&mut self) -> Result<Option<SensorSample>, DaemonError> {
+        let mut newest = None;
+        loop {
+            match self.telemetry.recv_ready().await {
+                Ok(Some(BoardEvent::Sensor(s))) => newest = Some(s),
+                Ok(Some(_)) => {}
+                Ok(None) => return Ok(newest),
+                Err(e) => return Err(self.telemetry_error(e)),
+            }
+        }
+    }
+
+    /// Stops cleanly: the legs hold where they are (fresh present positions where readable,
+    /// clamped), the LED goes off. Tries each link that has not vanished; errors are logged,
+    /// not returned: this runs on the way out.
     pub async fn shutdown(&mut self) {
-        let mut cursor = 0;
-        if let Ok(r) = self
-            .bus
-            .read_present_positions(Duration::from_secs(1), &mut cursor)
-            .await
-        {
-            for i in 0..SERVO_COUNT {
-                if let Some(t) = r.ticks(i) {
-                    self.present[i] = Some(t);
+        if self.lost != Some(LinkKind::Bus) {
+            let mut cursor = 0;
+            match self
+                .bus
+                .read_present_positions(Duration::from_secs(1), &mut cursor)
+                .await
+            {
+                Ok(r) => {
+                    let positions: [Option<u16>; SERVO_COUNT] = std::array::from_fn(|i| r.ticks(i));
+                    if !self.core.is_holding() {
+                        self.core.handle_startup_positions(&positions);
+                    }
                 }
+                Err(e) => tracing::warn!("shutdown: could not read present positions: {e}"),
             }
+            match self.core.shutdown_goals() {
+                Some(hold) => {
+                    if let Err(e) = self.bus.write_goals(&hold).await {
+                        tracing::warn!("shutdown: could not write hold goals: {e}");
+                    }
+                }
+                None => tracing::warn!("shutdown: positions unknown, no goals written"),
+            }
+        } else {
+            tracing::error!("shutdown: the servo bus is gone; the servos keep their last goals");
         }
-        let hold = self.hold_goals();
-        if let Err(e) = self.bus.write_goals(&hold).await {
-            tracing::warn!("could not write hold goals on shutdown: {e}");
-        }
-        if let Err(e) = self.telemetry.set_led(LedMode::Off).await {
-            tracing::warn!("could not turn the LED off on shutdown: {e}");
+        if self.lost != Some(LinkKind::Telemetry) {
+            if let Err(e) = self.telemetry.set_led(LedMode::Off).await {
+                tracing::warn!("shutdown: could not turn the LED off: {e}");
+            }
+        } else {
+            tracing::error!("shutdown: the telemetry link is gone; the LED state is unknown");
         }
     }
 }

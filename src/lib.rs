@@ -12,6 +12,7 @@ pub mod bench;
 pub mod bus;
 pub mod config;
 pub mod controller;
+pub mod cycle;
 pub mod daemon;
 pub mod health;
 pub mod land;

@@ -35,6 +35,7 @@ use super::RecordError;
 use crate::bus::{channel_tap, BusTap, Direction, OwnedBusEvent};
 use crate::config::{DaemonConfig, SERVO_COUNT};
 use crate::controller::{self, ticks_to_angle, LedMode, Leg, LegGeometry};
+use crate::cycle::ServoFault;
 use crate::daemon::{CycleReport, DaemonEvent, Observer, Pacing, StartupReport};
 use crate::health::HealthSnapshot;
 use crate::land::{LandError, LandObserver, LandPlan, LandSummary};
@@ -179,6 +180,7 @@ pub struct DaemonRecorder {
     bus_tx: Option<mpsc::UnboundedSender<OwnedBusEvent>>,
     bus_rx: mpsc::UnboundedReceiver<OwnedBusEvent>,
     present: [u16; SERVO_COUNT],
+    last_goal_ticks: [u16; SERVO_COUNT],
     prev_adjust: [f64; 4],
     truth: Option<GroundTruth>,
     prev_truth: Option<GroundTruth>,
@@ -223,6 +225,7 @@ impl DaemonRecorder {
             bus_tx: Some(tx),
             bus_rx: rx,
             present: [0; SERVO_COUNT],
+            last_goal_ticks: [0; SERVO_COUNT],
             prev_adjust: [0.0; 4],
             truth: None,
             prev_truth: None,
@@ -389,7 +392,8 @@ impl Observer for DaemonRecorder {
                 r.write(&state)
             });
         }
-        let ticks = *report.goals.ticks();
+        let ticks = report.goals.map_or(self.last_goal_ticks, |g| *g.ticks());
+        self.last_goal_ticks = ticks;
         let goals = Goals {
             stamp,
             ticks,
@@ -444,19 +448,30 @@ impl Observer for DaemonRecorder {
             }
             // The stage is on /controller/state every cycle.
             DaemonEvent::Stage(_) => return,
-            DaemonEvent::TelemetrySilent => {
+            DaemonEvent::TelemetrySilent { .. } => {
                 Event::new(stamp, EventKind::TelemetrySilent, event.to_string())
             }
             DaemonEvent::TelemetryBack => {
                 Event::new(stamp, EventKind::TelemetryBack, event.to_string())
             }
-            DaemonEvent::Alarm { id, bits } => Event::alarm(stamp, *id, bits.0),
-            // No kind of its own: an alarm record with no servo and no bits set.
-            DaemonEvent::AlarmsCleared => Event {
-                bits: Some(0),
-                ..Event::new(stamp, EventKind::Alarm, "servo alarms cleared")
+            DaemonEvent::ServoFault {
+                id,
+                fault: ServoFault::Alarm { bits },
+            } => Event {
+                text: event.to_string(),
+                ..Event::alarm(stamp, *id, *bits)
             },
-            DaemonEvent::Fault(text) => Event::new(stamp, EventKind::Fault, text.clone()),
+            DaemonEvent::ServoFault { id, .. } | DaemonEvent::ServoBack { id } => Event {
+                servo_id: Some(*id),
+                ..Event::new(stamp, EventKind::Fault, event.to_string())
+            },
+            DaemonEvent::HoldStarted { .. }
+            | DaemonEvent::Resumed { .. }
+            | DaemonEvent::Tipped { .. }
+            | DaemonEvent::LegSaturated { .. }
+            | DaemonEvent::Overrun { .. } => {
+                Event::new(stamp, EventKind::Fault, event.to_string())
+            }
         };
         self.with(|r| r.write(&record));
     }

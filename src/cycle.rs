@@ -1,0 +1,822 @@
+//! The control cycle's policy as a sans-IO state machine (in the manner of quinn-proto).
+//!
+//! [`CycleCore`] owns the controller, the joint limits, the hold / lock / alarm / silence state
+//! and each servo's freshness. It never touches a link and never reads a clock: the caller
+//! hands it the time and what arrived, and takes back a [`Plan`] of what to put on the wire and
+//! [`CycleEvent`]s to report. The async [`Daemon`](crate::daemon::Daemon), `replay --controller`,
+//! `replay --against sim`, the benches and the tests all drive this one copy of the policy.
+//!
+//! One cycle:
+//!
+//! 1. [`CycleCore::handle_sample`] with the cycle's time and the sensor sample (if one arrived):
+//!    the core decides whether to hold or to step the controller and returns the [`Plan`]
+//!    (Moving Speed, LED, [`ClampedGoals`], which servos to read);
+//! 2. the caller executes the plan on the wire;
+//! 3. [`CycleCore::handle_reads`] with what each servo answered;
+//! 4. [`CycleCore::poll_event`] until `None`.
+//!
+//! # Fault policy (README "Fault policy")
+//! * A servo that misses `missed_reads` consecutive reads, reports a hardware alarm, or sits
+//!   beyond its configured limits by more than `limit_margin_ticks`: every leg holds at its last
+//!   known position (clamped), the controller is not stepped (no integration), the gear never
+//!   locks; control resumes when every servo is fresh, in its limits and without alarm again.
+//! * Telemetry silent for `telemetry_silence_ms` (after `startup_grace_ms` before the first
+//!   frame): the same hold.
+//! * No goal is planned while any servo's position has never been read.
+//! * |roll| or |pitch| beyond 45 deg: the gear is tipped; the legs hold.
+//!
+//! No allocation: events go through a fixed-size queue; an overflowing queue counts what it
+//! dropped ([`CycleCore::events_dropped`]).
+
+use std::time::Duration;
+
+use landing_gear_protocol::dxl::ErrorBits;
+use landing_gear_protocol::telemetry::LedMode;
+
+use crate::config::{DaemonConfig, SERVO_COUNT};
+use crate::controller::{Controller, ControllerError, Event, Leg, Measurements, Output, Stage};
+use crate::safety::{ClampedGoals, JointLimits, SafetyError};
+use crate::telemetry_client::SensorSample;
+
+/// Attitude beyond which the gear counts as tipped, rad (45 deg).
+pub const TIPPED_RAD: f64 = std::f64::consts::FRAC_PI_4;
+/// Attitude beyond which a leg at its stroke limit counts as saturated, rad (1 deg).
+const SATURATION_TILT_RAD: f64 = 0.017_453_292_519_943_295;
+/// How long a leg must stay saturated while not level before it is reported.
+const SATURATION_REPORT_AFTER: Duration = Duration::from_secs(1);
+/// Distance from the stroke limit within which a leg counts as at the limit, m.
+const SATURATION_EPS_M: f64 = 1e-4;
+/// Capacity of the event queue (events of one cycle: at most a few per servo).
+const EVENT_CAPACITY: usize = 64;
+
+/// Errors of the cycle core.
+#[derive(Debug, thiserror::Error)]
+pub enum CycleError {
+    /// The controller could not be built from the configuration.
+    #[error("controller: {0}")]
+    Controller(#[from] ControllerError),
+    /// The configured joint limits are inconsistent.
+    #[error("joint limits: {0}")]
+    Limits(#[from] SafetyError),
+}
+
+/// The fault policy's thresholds (`[loop]` of the daemon configuration).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultPolicy {
+    /// Consecutive missed reads after which a servo counts as missing.
+    pub missed_reads: u8,
+    /// How far (ticks) a present position may sit beyond the configured limits.
+    pub limit_margin_ticks: u16,
+    /// Telemetry silence after which the legs hold.
+    pub telemetry_silence: Duration,
+    /// Allowed wait for the first sensor frame after start.
+    pub startup_grace: Duration,
+}
+
+impl FaultPolicy {
+    /// The policy of a daemon configuration.
+    pub fn from_config(config: &DaemonConfig) -> Self {
+        Self {
+            missed_reads: config.cycle.missed_reads.max(1),
+            limit_margin_ticks: config.cycle.limit_margin_ticks,
+            telemetry_silence: config.telemetry_silence(),
+            startup_grace: Duration::from_millis(u64::from(config.cycle.startup_grace_ms)),
+        }
+    }
+}
+
+/// What one servo answered to this cycle's read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ServoRead {
+    /// Not asked this cycle (the read budget covered other servos).
+    #[default]
+    NotAttempted,
+    /// Read: Present Position and the alarm bits of the status packet.
+    Position {
+        /// Present Position, ticks.
+        ticks: u16,
+        /// Hardware alarm bits of the reply.
+        alarms: ErrorBits,
+    },
+    /// Asked, no usable reply (timeout, corrupt, wrong ID, rejected).
+    Missed,
+}
+
+/// Why a servo is faulted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ServoFault {
+    /// Missed this many consecutive reads.
+    Missing {
+        /// Consecutive missed reads.
+        misses: u32,
+    },
+    /// The servo reported a hardware alarm.
+    Alarm {
+        /// The alarm bits, raw.
+        bits: u8,
+    },
+    /// The present position is beyond the configured limits.
+    OutOfLimits {
+        /// Present Position, ticks.
+        ticks: u16,
+        /// Configured CW (lower) limit.
+        cw: u16,
+        /// Configured CCW (upper) limit.
+        ccw: u16,
+    },
+}
+
+impl std::fmt::Display for ServoFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Missing { misses } => write!(f, "missed {misses} consecutive reads"),
+            Self::Alarm { bits } => write!(f, "alarm {}", ErrorBits(*bits)),
+            Self::OutOfLimits { ticks, cw, ccw } => write!(
+                f,
+                "present position {ticks} ticks outside the configured limits {cw}..{ccw}"
+            ),
+        }
+    }
+}
+
+/// Why the legs hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct HoldCauses {
+    /// Bit `i`: servo index `i` is faulted.
+    pub servos: u8,
+    /// Telemetry is silent.
+    pub telemetry: bool,
+    /// The gear tipped.
+    pub tipped: bool,
+}
+
+impl HoldCauses {
+    /// True when nothing asks for a hold.
+    pub fn is_empty(&self) -> bool {
+        self.servos == 0 && !self.telemetry && !self.tipped
+    }
+}
+
+/// Something the cycle noticed, for the log, the recorder and the summary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CycleEvent {
+    /// A controller event (touchdown, all legs down, lock, reset).
+    Controller(Event),
+    /// The controller entered a new stage.
+    Stage(Stage),
+    /// Telemetry silent beyond the configured time (or no first frame within the start-up
+    /// grace): legs held, integration stopped.
+    TelemetrySilent {
+        /// Time since the last frame (or since start).
+        silent_for: Duration,
+    },
+    /// Telemetry is back.
+    TelemetryBack,
+    /// A servo is faulted: legs held.
+    ServoFault {
+        /// Servo ID.
+        id: u8,
+        /// Why.
+        fault: ServoFault,
+    },
+    /// A faulted servo answers again, in its limits, without alarm.
+    ServoBack {
+        /// Servo ID.
+        id: u8,
+    },
+    /// The legs began to hold at these goals (last known positions, clamped).
+    HoldStarted {
+        /// The hold goals, ticks.
+        goals: [u16; SERVO_COUNT],
+    },
+    /// Every cause cleared: control resumes.
+    Resumed {
+        /// How long the hold lasted.
+        held_for: Duration,
+    },
+    /// The estimated attitude passed 45 deg.
+    Tipped {
+        /// Estimated roll, deg.
+        roll_deg: f64,
+        /// Estimated pitch, deg.
+        pitch_deg: f64,
+    },
+    /// A leg sat at its stroke limit for a second while the body was not level.
+    LegSaturated {
+        /// The leg.
+        leg: Leg,
+    },
+    /// Real-time ticks were missed (the cycle took longer than its period); they were skipped.
+    Overrun {
+        /// Ticks skipped.
+        skipped: u32,
+    },
+}
+
+/// How the daemon reports a [`CycleEvent`] at the default log level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// Normal progress (info).
+    Info,
+    /// A fault or its recovery (warn).
+    Warn,
+    /// Harm to the gear is possible (error).
+    Error,
+}
+
+impl CycleEvent {
+    /// The log level the event deserves.
+    pub fn severity(&self) -> Severity {
+        match self {
+            Self::Controller(_) | Self::Stage(_) => Severity::Info,
+            Self::TelemetryBack | Self::ServoBack { .. } | Self::Resumed { .. } => Severity::Warn,
+            Self::HoldStarted { .. } | Self::Overrun { .. } | Self::LegSaturated { .. } => {
+                Severity::Warn
+            }
+            Self::TelemetrySilent { .. } | Self::ServoFault { .. } | Self::Tipped { .. } => {
+                Severity::Error
+            }
+        }
+    }
+
+    /// True for faults and their recoveries (what the summary lists).
+    pub fn is_fault(&self) -> bool {
+        !matches!(self, Self::Controller(_) | Self::Stage(_))
+    }
+}
+
+impl std::fmt::Display for CycleEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Controller(Event::Touchdown(leg)) => write!(f, "touchdown {leg:?}"),
+            Self::Controller(Event::AllDown) => f.write_str("all legs down"),
+            Self::Controller(Event::Locked) => f.write_str("locked"),
+            Self::Controller(Event::Reset) => f.write_str("reset (gear lifted)"),
+            Self::Stage(s) => write!(f, "stage {s:?}"),
+            Self::TelemetrySilent { silent_for } => write!(
+                f,
+                "telemetry silent for {} ms: holding legs",
+                silent_for.as_millis()
+            ),
+            Self::TelemetryBack => f.write_str("telemetry back"),
+            Self::ServoFault { id, fault } => write!(f, "servo {id} {fault}: holding legs"),
+            Self::ServoBack { id } => write!(f, "servo {id} answers again"),
+            Self::HoldStarted { goals } => write!(f, "legs held at {goals:?}"),
+            Self::Resumed { held_for } => {
+                write!(f, "control resumed after {} ms", held_for.as_millis())
+            }
+            Self::Tipped {
+                roll_deg,
+                pitch_deg,
+            } => write!(
+                f,
+                "gear tipped: roll {roll_deg:.1} deg, pitch {pitch_deg:.1} deg: holding legs"
+            ),
+            Self::LegSaturated { leg } => {
+                write!(f, "leg {leg:?} at its stroke limit while the body is not level")
+            }
+            Self::Overrun { skipped } => {
+                write!(f, "cycle overran its period: {skipped} tick(s) skipped")
+            }
+        }
+    }
+}
+
+/// What the caller puts on the wire this cycle, in this order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// Cycle counter.
+    pub tick: u32,
+    /// Time of the cycle.
+    pub now: Duration,
+    /// Write this Moving Speed to all servos first (only on a change).
+    pub moving_speed: Option<u16>,
+    /// Set the board LED (only on a change).
+    pub led: Option<LedMode>,
+    /// Goals for one SYNC_WRITE; `None` writes nothing (a position still unknown).
+    pub goals: Option<ClampedGoals>,
+    /// Whether the goals are a hold.
+    pub holding: bool,
+    /// Read Present Position of every servo (`false`: the caller's read budget decides, in
+    /// round-robin order).
+    pub read_all: bool,
+}
+
+/// Fixed-capacity event queue (no allocation after construction).
+#[derive(Debug, Clone)]
+struct EventQueue {
+    slots: [Option<CycleEvent>; EVENT_CAPACITY],
+    head: usize,
+    len: usize,
+    dropped: u64,
+}
+
+impl EventQueue {
+    fn new() -> Self {
+        Self {
+            slots: [None; EVENT_CAPACITY],
+            head: 0,
+            len: 0,
+            dropped: 0,
+        }
+    }
+
+    fn push(&mut self, e: CycleEvent) {
+        if self.len == EVENT_CAPACITY {
+            self.dropped += 1;
+            return;
+        }
+        self.slots[(self.head + self.len) % EVENT_CAPACITY] = Some(e);
+        self.len += 1;
+    }
+
+    fn pop(&mut self) -> Option<CycleEvent> {
+        if self.len == 0 {
+            return None;
+        }
+        let e = self.slots[self.head].take();
+        self.head = (self.head + 1) % EVENT_CAPACITY;
+        self.len -= 1;
+        e
+    }
+}
+
+/// Running fault counts of a session, for the summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct FaultCounts {
+    /// Servo fault events.
+    pub servo_faults: u32,
+    /// Telemetry silences.
+    pub telemetry_silences: u32,
+    /// Holds started.
+    pub holds: u32,
+    /// Cycles spent holding.
+    pub hold_cycles: u32,
+    /// Real-time ticks skipped because a cycle overran.
+    pub overruns: u32,
+    /// Tip-overs seen.
+    pub tipped: u32,
+    /// Legs reported saturated.
+    pub saturated_legs: u32,
+}
+
+/// The control cycle's policy. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct CycleCore {
+    controller: Controller,
+    limits: JointLimits,
+    ids: [u8; SERVO_COUNT],
+    policy: FaultPolicy,
+    tick: u32,
+    started_at: Option<Duration>,
+    /// Last known Present Position per servo (start-up reads fill it).
+    present: [Option<u16>; SERVO_COUNT],
+    /// Positions read in the last [`handle_reads`](Self::handle_reads), for the controller.
+    fresh: [Option<u16>; SERVO_COUNT],
+    misses: [u32; SERVO_COUNT],
+    faults: [Option<ServoFault>; SERVO_COUNT],
+    silent: bool,
+    last_sample_at: Option<Duration>,
+    tipped: bool,
+    hold: Option<(Duration, ClampedGoals)>,
+    last_goals: Option<ClampedGoals>,
+    last_led: Option<LedMode>,
+    last_speed: Option<u16>,
+    last_stage: Stage,
+    output: Option<Output>,
+    measurements: Option<Measurements>,
+    saturated_since: [Option<Duration>; 4],
+    saturated_reported: [bool; 4],
+    counts: FaultCounts,
+    events: EventQueue,
+}
+
+impl CycleCore {
+    /// Builds the core from a daemon configuration.
+    pub fn new(config: &DaemonConfig) -> Result<Self, CycleError> {
+        let limits = config.servos.joint_limits()?;
+        let controller = Controller::new(&config.controller, &config.kinematics)?;
+        Ok(Self::with_parts(
+            controller,
+            limits,
+            config.servos.ids,
+            FaultPolicy::from_config(config),
+        ))
+    }
+
+    /// Builds the core from its parts.
+    pub fn with_parts(
+        controller: Controller,
+        limits: JointLimits,
+        ids: [u8; SERVO_COUNT],
+        policy: FaultPolicy,
+    ) -> Self {
+        Self {
+            controller,
+            limits,
+            ids,
+            policy,
+            tick: 0,
+            started_at: None,
+            present: [None; SERVO_COUNT],
+            fresh: [None; SERVO_COUNT],
+            misses: [0; SERVO_COUNT],
+            faults: [None; SERVO_COUNT],
+            silent: false,
+            last_sample_at: None,
+            tipped: false,
+            hold: None,
+            last_goals: None,
+            last_led: None,
+            last_speed: None,
+            last_stage: Stage::Flight,
+            output: None,
+            measurements: None,
+            saturated_since: [None; 4],
+            saturated_reported: [false; 4],
+            counts: FaultCounts::default(),
+            events: EventQueue::new(),
+        }
+    }
+
+    /// The controller (read-only).
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// The joint limits every goal is clamped to.
+    pub fn limits(&self) -> &JointLimits {
+        &self.limits
+    }
+
+    /// The fault policy in force.
+    pub fn policy(&self) -> &FaultPolicy {
+        &self.policy
+    }
+
+    /// Cycles planned so far.
+    pub fn tick(&self) -> u32 {
+        self.tick
+    }
+
+    /// Last known Present Position per servo.
+    pub fn present(&self) -> &[Option<u16>; SERVO_COUNT] {
+        &self.present
+    }
+
+    /// The current fault of each servo.
+    pub fn servo_faults(&self) -> &[Option<ServoFault>; SERVO_COUNT] {
+        &self.faults
+    }
+
+    /// Why the legs hold now (empty when they do not).
+    pub fn hold_causes(&self) -> HoldCauses {
+        let servos = self
+            .faults
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.is_some())
+            .fold(0u8, |m, (i, _)| m | (1 << i));
+        HoldCauses {
+            servos,
+            telemetry: self.silent,
+            tipped: self.tipped,
+        }
+    }
+
+    /// True while the legs hold.
+    pub fn is_holding(&self) -> bool {
+        self.hold.is_some()
+    }
+
+    /// True when the controller is locked and no servo is faulted.
+    pub fn is_locked(&self) -> bool {
+        self.last_stage == Stage::Locked && self.faults.iter().all(Option::is_none)
+    }
+
+    /// The controller's output of the last cycle that stepped it.
+    pub fn output(&self) -> Option<&Output> {
+        self.output.as_ref()
+    }
+
+    /// The measurements of the last cycle that stepped the controller.
+    pub fn measurements(&self) -> Option<&Measurements> {
+        self.measurements.as_ref()
+    }
+
+    /// The goals of the last plan that wrote any.
+    pub fn last_goals(&self) -> Option<&ClampedGoals> {
+        self.last_goals.as_ref()
+    }
+
+    /// Fault counts so far.
+    pub fn counts(&self) -> &FaultCounts {
+        &self.counts
+    }
+
+    /// Events lost to a full queue (the caller did not poll).
+    pub fn events_dropped(&self) -> u64 {
+        self.events.dropped
+    }
+
+    /// Moving Speed and LED the caller has already set (start-up), so the plans only report
+    /// changes.
+    pub fn note_applied(&mut self, moving_speed: Option<u16>, led: Option<LedMode>) {
+        if moving_speed.is_some() {
+            self.last_speed = moving_speed;
+        }
+        if led.is_some() {
+            self.last_led = led;
+        }
+    }
+
+    /// Present positions read at start-up, before torque-on: the first hold holds here.
+    pub fn handle_startup_positions(&mut self, positions: &[Option<u16>; SERVO_COUNT]) {
+        for (p, n) in self.present.iter_mut().zip(positions) {
+            if n.is_some() {
+                *p = *n;
+            }
+        }
+    }
+
+    /// Real-time ticks that were skipped because the last cycle overran its period.
+    pub fn handle_overrun(&mut self, skipped: u32) {
+        if skipped == 0 {
+            return;
+        }
+        self.tick = self.tick.wrapping_add(skipped);
+        self.counts.overruns = self.counts.overruns.saturating_add(skipped);
+        self.events.push(CycleEvent::Overrun { skipped });
+    }
+
+    /// The next event, oldest first.
+    pub fn poll_event(&mut self) -> Option<CycleEvent> {
+        self.events.pop()
+    }
+
+    /// Starts a cycle at `now` with the sensor sample that arrived for it (if any) and returns
+    /// what to put on the wire.
+    pub fn handle_sample(&mut self, now: Duration, sample: Option<&SensorSample>) -> Plan {
+        self.tick = self.tick.wrapping_add(1);
+        let started_at = *self.started_at.get_or_insert(now);
+        self.update_silence(now, started_at, sample.is_some());
+
+        let mut stepped = None;
+        if self.hold_causes().is_empty() {
+            if let Some(s) = sample {
+                stepped = Some(self.step_controller(now, s));
+            }
+        }
+        if let Some(out) = &stepped {
+            self.check_tipped(out);
+            self.check_saturation(now, out);
+        }
+        self.update_hold(now);
+
+        let mut led = None;
+        let mut moving_speed = None;
+        let holding = self.hold.is_some();
+        let goals = if let Some((_, hold)) = &self.hold {
+            Some(*hold)
+        } else if let Some(out) = &stepped {
+            if let Some(v) = out.moving_speed {
+                if self.last_speed != Some(v) {
+                    moving_speed = Some(v);
+                    self.last_speed = Some(v);
+                }
+            }
+            self.all_known().then(|| self.limits.clamp(&out.goals_ticks))
+        } else {
+            // A frame merely late: keep the last goals so a jittery link does not stall the legs.
+            self.last_goals
+        };
+        let want_led = if holding {
+            LedMode::Off
+        } else {
+            stepped
+                .as_ref()
+                .map(|o| o.led)
+                .or(self.last_led)
+                .unwrap_or(LedMode::Off)
+        };
+        if self.last_led != Some(want_led) {
+            led = Some(want_led);
+            self.last_led = Some(want_led);
+        }
+        if goals.is_some() {
+            self.last_goals = goals;
+        }
+        if holding {
+            self.counts.hold_cycles = self.counts.hold_cycles.saturating_add(1);
+        }
+        Plan {
+            tick: self.tick,
+            now,
+            moving_speed,
+            led,
+            goals,
+            holding,
+            read_all: holding || self.faults.iter().any(Option::is_some),
+        }
+    }
+
+    /// What each servo answered this cycle (index = servo index).
+    pub fn handle_reads(&mut self, now: Duration, reads: &[ServoRead; SERVO_COUNT]) {
+        for (i, read) in reads.iter().enumerate() {
+            self.fresh[i] = None;
+            let fault = match *read {
+                ServoRead::NotAttempted => continue,
+                ServoRead::Missed => {
+                    self.misses[i] = self.misses[i].saturating_add(1);
+                    if self.misses[i] >= u32::from(self.policy.missed_reads) {
+                        Some(ServoFault::Missing {
+                            misses: self.misses[i],
+                        })
+                    } else {
+                        self.faults[i]
+                    }
+                }
+                ServoRead::Position { ticks, alarms } => {
+                    self.misses[i] = 0;
+                    self.present[i] = Some(ticks);
+                    self.fresh[i] = Some(ticks);
+                    let (cw, ccw) = (self.limits.cw[i], self.limits.ccw[i]);
+                    let m = self.policy.limit_margin_ticks;
+                    if !alarms.is_empty() {
+                        Some(ServoFault::Alarm {
+                            bits: alarms.0,
+                        })
+                    } else if ticks.saturating_add(m) < cw || ticks > ccw.saturating_add(m) {
+                        Some(ServoFault::OutOfLimits { ticks, cw, ccw })
+                    } else {
+                        None
+                    }
+                }
+            };
+            self.set_fault(i, fault);
+        }
+        // A new fault holds from the next plan on; note it now so the event order is cause,
+        // then hold.
+        self.update_hold(now);
+    }
+
+    fn set_fault(&mut self, i: usize, fault: Option<ServoFault>) {
+        let id = self.ids[i];
+        match (self.faults[i], fault) {
+            (None, Some(f)) => {
+                self.counts.servo_faults = self.counts.servo_faults.saturating_add(1);
+                self.events.push(CycleEvent::ServoFault { id, fault: f });
+            }
+            (Some(old), Some(f)) if std::mem::discriminant(&old) != std::mem::discriminant(&f) => {
+                self.counts.servo_faults = self.counts.servo_faults.saturating_add(1);
+                self.events.push(CycleEvent::ServoFault { id, fault: f });
+            }
+            (Some(_), None) => self.events.push(CycleEvent::ServoBack { id }),
+            _ => {}
+        }
+        self.faults[i] = fault;
+    }
+
+    fn all_known(&self) -> bool {
+        self.present.iter().all(Option::is_some)
+    }
+
+    fn update_silence(&mut self, now: Duration, started_at: Duration, fresh: bool) {
+        if fresh {
+            self.last_sample_at = Some(now);
+            if self.silent {
+                self.silent = false;
+                self.events.push(CycleEvent::TelemetryBack);
+            }
+            return;
+        }
+        if self.silent {
+            return;
+        }
+        let (since, limit) = match self.last_sample_at {
+            Some(t) => (t, self.policy.telemetry_silence),
+            None => (started_at, self.policy.startup_grace),
+        };
+        let silent_for = now.saturating_sub(since);
+        if silent_for > limit {
+            self.silent = true;
+            self.counts.telemetry_silences = self.counts.telemetry_silences.saturating_add(1);
+            self.events.push(CycleEvent::TelemetrySilent { silent_for });
+        }
+    }
+
+    fn step_controller(&mut self, now: Duration, s: &SensorSample) -> Output {
+        let m = Measurements {
+            now,
+            board_time_us: s.time_us,
+            accel: s.frame.accel,
+            gyro: s.frame.gyro,
+            fsr: s.frame.fsr,
+            range_mm: s.frame.fresh_range_mm(),
+            present_ticks: self.fresh,
+        };
+        let out = *self.controller.step(&m);
+        self.measurements = Some(m);
+        self.output = Some(out);
+        for e in out.events.iter() {
+            self.events.push(CycleEvent::Controller(e));
+        }
+        if out.stage != self.last_stage {
+            self.last_stage = out.stage;
+            self.events.push(CycleEvent::Stage(out.stage));
+        }
+        out
+    }
+
+    fn check_tipped(&mut self, out: &Output) {
+        let tipped = out.roll_rad.abs() > TIPPED_RAD || out.pitch_rad.abs() > TIPPED_RAD;
+        if tipped && !self.tipped {
+            self.tipped = true;
+            self.counts.tipped = self.counts.tipped.saturating_add(1);
+            self.events.push(CycleEvent::Tipped {
+                roll_deg: out.roll_rad.to_degrees(),
+                pitch_deg: out.pitch_rad.to_degrees(),
+            });
+        }
+    }
+
+    fn check_saturation(&mut self, now: Duration, out: &Output) {
+        let landing = matches!(out.stage, Stage::Landing1 | Stage::Landing2);
+        let tilted =
+            out.roll_rad.abs() > SATURATION_TILT_RAD || out.pitch_rad.abs() > SATURATION_TILT_RAD;
+        let geom = self.controller.geometry();
+        for leg in Leg::ALL {
+            let i = leg.index();
+            let y = out.legs[i].foot_target.1;
+            let at_limit = (y - geom.y_max).abs() < SATURATION_EPS_M
+                || (y - geom.y_min).abs() < SATURATION_EPS_M;
+            if landing && tilted && at_limit {
+                let since = *self.saturated_since[i].get_or_insert(now);
+                if !self.saturated_reported[i]
+                    && now.saturating_sub(since) >= SATURATION_REPORT_AFTER
+                {
+                    self.saturated_reported[i] = true;
+                    self.counts.saturated_legs = self.counts.saturated_legs.saturating_add(1);
+                    self.events.push(CycleEvent::LegSaturated { leg });
+                }
+            } else {
+                self.saturated_since[i] = None;
+            }
+            if out.events.contains(Event::Reset) {
+                self.saturated_reported[i] = false;
+            }
+        }
+    }
+
+    /// Enters or leaves the hold as the causes say.
+    fn update_hold(&mut self, now: Duration) {
+        let hold_wanted = !self.hold_causes().is_empty();
+        match (&self.hold, hold_wanted) {
+            (None, true) => {
+                // Last known positions, else the last goal; clamped. A servo never read keeps
+                // no goal: the plan writes nothing until every position is known.
+                if !self.all_known() {
+                    if let Some(last) = self.last_goals {
+                        self.start_hold(now, last);
+                    }
+                    return;
+                }
+                let held: [u16; SERVO_COUNT] = std::array::from_fn(|i| self.present[i].unwrap_or(0));
+                let goals = self.limits.clamp(&held);
+                self.start_hold(now, goals);
+            }
+            (Some((since, _)), false) => {
+                let held_for = now.saturating_sub(*since);
+                self.hold = None;
+                self.events.push(CycleEvent::Resumed { held_for });
+            }
+            _ => {}
+        }
+    }
+
+    fn start_hold(&mut self, now: Duration, goals: ClampedGoals) {
+        self.hold = Some((now, goals));
+        self.counts.holds = self.counts.holds.saturating_add(1);
+        self.events.push(CycleEvent::HoldStarted {
+            goals: *goals.ticks(),
+        });
+    }
+
+    /// Goals that keep every servo where it is (last known positions, clamped), for the way out.
+    pub fn shutdown_goals(&self) -> Option<ClampedGoals> {
+        if let Some((_, g)) = &self.hold {
+            return Some(*g);
+        }
+        if self.all_known() {
+            let held: [u16; SERVO_COUNT] = std::array::from_fn(|i| self.present[i].unwrap_or(0));
+            return Some(self.limits.clamp(&held));
+        }
+        None
+    }
+
+    /// The servo IDs in index order.
+    pub fn ids(&self) -> &[u8; SERVO_COUNT] {
+        &self.ids
+    }
+}
