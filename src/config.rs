@@ -239,7 +239,7 @@ impl Default for LoopConfig {
             telemetry_silence_ms: 250,
             startup_grace_ms: 1000,
             missed_reads: 5,
-            limit_margin_ticks: 15,
+            limit_margin_ticks: 40,
         }
     }
 }
@@ -468,7 +468,10 @@ impl DaemonConfig {
                 "loop",
                 "telemetry_silence_ms",
                 String::new(),
-                format!("{} ms is outside 1..=60000", self.cycle.telemetry_silence_ms),
+                format!(
+                    "{} ms is outside 1..=60000",
+                    self.cycle.telemetry_silence_ms
+                ),
             ));
         }
         if self.cycle.startup_grace_ms > 60_000 {

@@ -229,11 +229,11 @@ impl CycleEvent {
     /// The log level the event deserves.
     pub fn severity(&self) -> Severity {
         match self {
-            Self::Controller(_) | Self::Stage(_) => Severity::Info,
+            // A leg at its stroke limit is how a landing ends when the terrain exceeds the
+            // stroke: the summary says it; it is not a fault of the gear.
+            Self::Controller(_) | Self::Stage(_) | Self::LegSaturated { .. } => Severity::Info,
             Self::TelemetryBack | Self::ServoBack { .. } | Self::Resumed { .. } => Severity::Warn,
-            Self::HoldStarted { .. } | Self::Overrun { .. } | Self::LegSaturated { .. } => {
-                Severity::Warn
-            }
+            Self::HoldStarted { .. } | Self::Overrun { .. } => Severity::Warn,
             Self::TelemetrySilent { .. } | Self::ServoFault { .. } | Self::Tipped { .. } => {
                 Severity::Error
             }
@@ -242,7 +242,10 @@ impl CycleEvent {
 
     /// True for faults and their recoveries (what the summary lists).
     pub fn is_fault(&self) -> bool {
-        !matches!(self, Self::Controller(_) | Self::Stage(_))
+        !matches!(
+            self,
+            Self::Controller(_) | Self::Stage(_) | Self::LegSaturated { .. }
+        )
     }
 }
 
@@ -274,7 +277,10 @@ impl std::fmt::Display for CycleEvent {
                 "gear tipped: roll {roll_deg:.1} deg, pitch {pitch_deg:.1} deg: holding legs"
             ),
             Self::LegSaturated { leg } => {
-                write!(f, "leg {leg:?} at its stroke limit while the body is not level")
+                write!(
+                    f,
+                    "leg {leg:?} at its stroke limit while the body is not level"
+                )
             }
             Self::Overrun { skipped } => {
                 write!(f, "cycle overran its period: {skipped} tick(s) skipped")
@@ -301,7 +307,13 @@ pub struct Plan {
     /// Read Present Position of every servo (`false`: the caller's read budget decides, in
     /// round-robin order).
     pub read_all: bool,
+    /// Servos not to read this cycle (bit `i` = servo index `i`): a missing servo is probed
+    /// every [`MISSING_PROBE_EVERY`] cycles only, so its timeouts do not eat every cycle.
+    pub skip_reads: u8,
 }
+
+/// A missing servo is read once every this many cycles.
+pub const MISSING_PROBE_EVERY: u32 = 4;
 
 /// Fixed-capacity event queue (no allocation after construction).
 #[derive(Debug, Clone)]
@@ -563,14 +575,18 @@ impl CycleCore {
         self.update_silence(now, started_at, sample.is_some());
 
         let mut stepped = None;
-        if self.hold_causes().is_empty() {
-            if let Some(s) = sample {
-                stepped = Some(self.step_controller(now, s));
+        if let Some(s) = sample {
+            if self.hold_causes().is_empty() {
+                let out = self.step_controller(now, s);
+                self.check_tipped(out.roll_rad, out.pitch_rad);
+                self.check_saturation(now, &out);
+                stepped = Some(out);
+            } else {
+                // Holding: estimate only (no integration), so a tip-over is still seen.
+                let m = self.measurements_of(now, s);
+                let (roll, pitch) = self.controller.observe(&m);
+                self.check_tipped(roll, pitch);
             }
-        }
-        if let Some(out) = &stepped {
-            self.check_tipped(out);
-            self.check_saturation(now, out);
         }
         self.update_hold(now);
 
@@ -586,7 +602,8 @@ impl CycleCore {
                     self.last_speed = Some(v);
                 }
             }
-            self.all_known().then(|| self.limits.clamp(&out.goals_ticks))
+            self.all_known()
+                .then(|| self.limits.clamp(&out.goals_ticks))
         } else {
             // A frame merely late: keep the last goals so a jittery link does not stall the legs.
             self.last_goals
@@ -618,6 +635,7 @@ impl CycleCore {
             goals,
             holding,
             read_all: holding || self.faults.iter().any(Option::is_some),
+            skip_reads: self.skip_mask(),
         }
     }
 
@@ -644,9 +662,7 @@ impl CycleCore {
                     let (cw, ccw) = (self.limits.cw[i], self.limits.ccw[i]);
                     let m = self.policy.limit_margin_ticks;
                     if !alarms.is_empty() {
-                        Some(ServoFault::Alarm {
-                            bits: alarms.0,
-                        })
+                        Some(ServoFault::Alarm { bits: alarms.0 })
                     } else if ticks.saturating_add(m) < cw || ticks > ccw.saturating_add(m) {
                         Some(ServoFault::OutOfLimits { ticks, cw, ccw })
                     } else {
@@ -678,6 +694,17 @@ impl CycleCore {
         self.faults[i] = fault;
     }
 
+    fn skip_mask(&self) -> u8 {
+        if self.tick % MISSING_PROBE_EVERY == 0 {
+            return 0;
+        }
+        self.faults
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| matches!(f, Some(ServoFault::Missing { .. })))
+            .fold(0, |m, (i, _)| m | (1 << i))
+    }
+
     fn all_known(&self) -> bool {
         self.present.iter().all(Option::is_some)
     }
@@ -706,8 +733,8 @@ impl CycleCore {
         }
     }
 
-    fn step_controller(&mut self, now: Duration, s: &SensorSample) -> Output {
-        let m = Measurements {
+    fn measurements_of(&self, now: Duration, s: &SensorSample) -> Measurements {
+        Measurements {
             now,
             board_time_us: s.time_us,
             accel: s.frame.accel,
@@ -715,7 +742,11 @@ impl CycleCore {
             fsr: s.frame.fsr,
             range_mm: s.frame.fresh_range_mm(),
             present_ticks: self.fresh,
-        };
+        }
+    }
+
+    fn step_controller(&mut self, now: Duration, s: &SensorSample) -> Output {
+        let m = self.measurements_of(now, s);
         let out = *self.controller.step(&m);
         self.measurements = Some(m);
         self.output = Some(out);
@@ -729,14 +760,14 @@ impl CycleCore {
         out
     }
 
-    fn check_tipped(&mut self, out: &Output) {
-        let tipped = out.roll_rad.abs() > TIPPED_RAD || out.pitch_rad.abs() > TIPPED_RAD;
+    fn check_tipped(&mut self, roll: f64, pitch: f64) {
+        let tipped = roll.abs() > TIPPED_RAD || pitch.abs() > TIPPED_RAD;
         if tipped && !self.tipped {
             self.tipped = true;
             self.counts.tipped = self.counts.tipped.saturating_add(1);
             self.events.push(CycleEvent::Tipped {
-                roll_deg: out.roll_rad.to_degrees(),
-                pitch_deg: out.pitch_rad.to_degrees(),
+                roll_deg: roll.to_degrees(),
+                pitch_deg: pitch.to_degrees(),
             });
         }
     }
@@ -782,7 +813,8 @@ impl CycleCore {
                     }
                     return;
                 }
-                let held: [u16; SERVO_COUNT] = std::array::from_fn(|i| self.present[i].unwrap_or(0));
+                let held: [u16; SERVO_COUNT] =
+                    std::array::from_fn(|i| self.present[i].unwrap_or(0));
                 let goals = self.limits.clamp(&held);
                 self.start_hold(now, goals);
             }

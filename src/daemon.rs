@@ -36,8 +36,13 @@ use crate::telemetry_client::{BoardEvent, SensorSample, TelemetryClient, Telemet
 
 pub use crate::cycle::CycleEvent as DaemonEvent;
 
-/// Reply-timeout padding in lockstep: a lost reply costs at most this much wall time.
-const LOCKSTEP_TIMEOUT_PADDING: Duration = Duration::from_millis(40);
+/// Reply-timeout padding in lockstep: a lost reply costs at most this much wall time beyond
+/// its wire time.
+pub const LOCKSTEP_TIMEOUT_PADDING: Duration = Duration::from_millis(15);
+
+/// Slice of the lockstep frame wait after which the daemon checks whether the frame it waits
+/// for arrived damaged (then it stops waiting: that frame is lost).
+const LOCKSTEP_POLL: Duration = Duration::from_millis(2);
 
 /// Longest wall-clock wait for a lockstep cycle's sensor frame. The simulator answers a
 /// heartbeat within microseconds, so only a frame lost on the wire waits this long; whether the
@@ -51,6 +56,12 @@ pub const PARSER_RESYNC_GAP: Duration = Duration::from_millis(120);
 /// Attempts per start-up transaction: the first retry is immediate (a corrupt reply), every
 /// later one waits [`PARSER_RESYNC_GAP`] first.
 pub const STARTUP_ATTEMPTS: u8 = 8;
+
+/// Longest time start-up waits for servos that start beyond their limits to reach them.
+pub const INTO_LIMITS_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// Poll period while servos move into their limits at start-up.
+const INTO_LIMITS_POLL: Duration = Duration::from_millis(50);
 
 /// Which link of the daemon.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -137,8 +148,8 @@ pub enum DaemonError {
     /// `--write-eeprom` wrote a value that did not read back.
     #[error("EEPROM write did not hold: {0}")]
     EepromWriteFailed(EepromMismatch),
-    /// A servo sits outside its configured limits at start-up; torque stays off.
-    #[error("servo {id} is at {ticks} ticks, outside the configured limits {cw}..{ccw}: move the leg into range by hand or fix the configuration")]
+    /// A servo that started outside its configured limits did not reach them.
+    #[error("servo {id} is at {ticks} ticks and did not reach its configured limits {cw}..{ccw} within {timeout_s} s: check the leg for a block", timeout_s = INTO_LIMITS_TIMEOUT.as_secs())]
     OutOfLimitsAtStartup {
         /// Servo ID.
         id: u8,
@@ -280,6 +291,9 @@ pub struct Daemon<B, T> {
     ports: PortNames,
     lost: Option<LinkKind>,
     last_sample: Option<SensorSample>,
+    /// Start-up reached torque-on (before it, shutdown writes no goals: on an AX a Goal
+    /// Position write turns the torque on).
+    torque_on: bool,
 }
 
 impl<B, T> std::fmt::Debug for Daemon<B, T> {
@@ -348,6 +362,7 @@ where
             ports: PortNames::default(),
             lost: None,
             last_sample: None,
+            torque_on: false,
         })
     }
 
@@ -426,10 +441,13 @@ where
                 Ok(())
             }
             Pacing::Lockstep => {
-                self.origin += gap;
+                // Whole periods keep the cycles in phase with the board's sensor stream.
+                let periods = gap.as_nanos().div_ceil(self.period.as_nanos().max(1)) as u32;
+                let after_us = self.origin.as_micros() as u64;
+                self.origin += self.period * periods;
                 let until_us = self.origin.as_micros() as u64;
                 self.send_heartbeat(0, until_us).await?;
-                self.lockstep_sample(until_us).await?;
+                self.lockstep_sample(after_us).await?;
                 Ok(())
             }
         }
@@ -582,11 +600,6 @@ where
                 Ok(v) => v,
                 Err(e) => return Err(self.bus_error(e)),
             };
-            let (cw, ccw) = (limits.cw[i], limits.ccw[i]);
-            let m = self.core.policy().limit_margin_ticks;
-            if ticks.saturating_add(m) < cw || ticks > ccw.saturating_add(m) {
-                return Err(DaemonError::OutOfLimitsAtStartup { id, ticks, cw, ccw });
-            }
             report.positions[i] = Some(ticks);
         }
         self.core.handle_startup_positions(&report.positions);
@@ -599,12 +612,68 @@ where
         let speed = self.config.controller.speed_positioning;
         self.set_moving_speed(speed).await?;
         self.core.note_applied(Some(speed), None);
+        self.torque_on = true;
         for &id in ids {
-            if let Err(e) = with_resync!(self, report, self.write_reg(id, &reg::TORQUE_ENABLE, 1))
-            {
+            if let Err(e) = with_resync!(self, report, self.write_reg(id, &reg::TORQUE_ENABLE, 1)) {
                 return Err(self.bus_error(e));
             }
         }
+        self.bring_into_limits(ids, report).await
+    }
+
+    /// A servo that starts beyond its configured limits (a leg hanging where the firmware's
+    /// clamp never let it go) is brought to the nearest limit at positioning speed before the
+    /// loop starts, so the loop's limit check never sees it; one that does not arrive within
+    /// [`INTO_LIMITS_TIMEOUT`] stops the start-up.
+    async fn bring_into_limits(
+        &mut self,
+        ids: &[u8; SERVO_COUNT],
+        report: &mut StartupReport,
+    ) -> Result<(), DaemonError> {
+        let limits = *self.core.limits();
+        let margin = self.core.policy().limit_margin_ticks;
+        let outside = |i: usize, t: u16| {
+            t.saturating_add(margin) < limits.cw[i] || t > limits.ccw[i].saturating_add(margin)
+        };
+        let mut positions = report.positions;
+        for (i, p) in positions.iter().enumerate() {
+            if let Some(t) = *p {
+                if outside(i, t) {
+                    tracing::warn!(
+                        "servo {} starts at {t} ticks, outside the configured limits {}..{}: bringing it to the limit",
+                        ids[i], limits.cw[i], limits.ccw[i]
+                    );
+                }
+            }
+        }
+        let mut waited = Duration::ZERO;
+        loop {
+            let first_outside = positions
+                .iter()
+                .enumerate()
+                .find(|(i, p)| p.is_some_and(|t| outside(*i, t)));
+            let Some((i, p)) = first_outside else {
+                break;
+            };
+            if waited >= INTO_LIMITS_TIMEOUT {
+                return Err(DaemonError::OutOfLimitsAtStartup {
+                    id: ids[i],
+                    ticks: p.unwrap_or(0),
+                    cw: limits.cw[i],
+                    ccw: limits.ccw[i],
+                });
+            }
+            self.pause(INTO_LIMITS_POLL).await?;
+            waited += INTO_LIMITS_POLL;
+            for (i, &id) in ids.iter().enumerate() {
+                if let Ok(t) = with_resync!(self, report, self.read_reg(id, &reg::PRESENT_POSITION))
+                {
+                    positions[i] = Some(t);
+                }
+            }
+        }
+        report.positions = positions;
+        self.core.handle_startup_positions(&positions);
         Ok(())
     }
 
@@ -727,7 +796,10 @@ where
         let until_us = now.as_micros() as u64;
         self.send_heartbeat(tick, until_us).await?;
         let sample = match self.pacing {
-            Pacing::Lockstep => self.lockstep_sample(until_us).await?,
+            Pacing::Lockstep => {
+                let after_us = (now - self.period).as_micros() as u64;
+                self.lockstep_sample(after_us).await?
+            }
             Pacing::Realtime => self.realtime_sample().await?,
         };
         if sample.is_some() {
@@ -745,7 +817,7 @@ where
         };
         let readout = match self
             .bus
-            .read_present_positions(budget, &mut self.cursor)
+            .read_present_positions_skipping(budget, &mut self.cursor, plan.skip_reads)
             .await
         {
             Ok(r) => r,
@@ -805,15 +877,31 @@ where
         Ok(())
     }
 
-    /// Lockstep: the frame stamped at or after `until_us`, waiting at most
-    /// [`LOCKSTEP_FRAME_WAIT`]; `None` when it was lost.
-    async fn lockstep_sample(&mut self, until_us: u64) -> Result<Option<SensorSample>, DaemonError> {
+    /// Lockstep: the frame the heartbeat produced, stamped after `after_us` (the previous
+    /// heartbeat's time), waiting at most [`LOCKSTEP_FRAME_WAIT`]; `None` when it was lost.
+    async fn lockstep_sample(
+        &mut self,
+        after_us: u64,
+    ) -> Result<Option<SensorSample>, DaemonError> {
+        // After a heartbeat the simulator sends one frame: a frame rejected on the way (CRC,
+        // framing) is that frame, so it need not be waited out.
+        let damaged = |h: &LinkHealth| {
+            h.get(crate::health::Counter::TelemetryCrcFailures)
+                + h.get(crate::health::Counter::TelemetryDroppedBytes)
+        };
+        let before = damaged(&self.health);
         let deadline = Instant::now() + LOCKSTEP_FRAME_WAIT;
         loop {
-            match self.telemetry.next_sensor(deadline).await {
-                Ok(s) if s.time_us >= until_us => return Ok(Some(s)),
-                Ok(_) => continue,
-                Err(TelemetryClientError::Timeout { .. }) => return Ok(None),
+            let slice = (Instant::now() + LOCKSTEP_POLL).min(deadline);
+            match self.telemetry.recv_until_quiet(slice).await {
+                Ok(Some(BoardEvent::Sensor(s))) if s.time_us > after_us => return Ok(Some(s)),
+                Ok(Some(_)) => continue,
+                Ok(None) => {
+                    if Instant::now() >= deadline || damaged(&self.health) > before {
+                        self.health.incr(crate::health::Counter::TelemetryTimeouts);
+                        return Ok(None);
+                    }
+                }
                 Err(e) => return Err(self.telemetry_error(e)),
             }
         }
@@ -836,7 +924,9 @@ where
     /// clamped), the LED goes off. Tries each link that has not vanished; errors are logged,
     /// not returned: this runs on the way out.
     pub async fn shutdown(&mut self) {
-        if self.lost != Some(LinkKind::Bus) {
+        if !self.torque_on {
+            tracing::debug!("shutdown before torque-on: no goals written");
+        } else if self.lost != Some(LinkKind::Bus) {
             let mut cursor = 0;
             match self
                 .bus

@@ -19,8 +19,10 @@ use serde::Serialize;
 use crate::bus::BusTap;
 use crate::config::{Arrangement as LinkArrangement, ConfigError, DaemonConfig};
 use crate::controller::{AttitudeLaw, Event, Stage};
+use crate::cycle::{CycleEvent, FaultCounts, TIPPED_RAD};
 use crate::daemon::{
-    CycleReport, Daemon, DaemonError, DaemonEvent, Observer, Pacing, StartupReport, StopReason,
+    CycleReport, Daemon, DaemonError, DaemonEvent, Observer, Pacing, PortNames, StartupReport,
+    StopReason,
 };
 use crate::health::{HealthSnapshot, LinkHealth};
 use crate::transport::{open_serial, TransportError};
@@ -58,6 +60,15 @@ impl LandError {
     /// True for usage and configuration errors (exit code 2).
     pub fn is_usage(&self) -> bool {
         matches!(self, Self::Usage(_) | Self::Config(_) | Self::Scenario(_))
+    }
+
+    /// The exit code of this error: 2 usage or configuration, 3 hardware, start-up or port.
+    pub fn exit_code(&self) -> u8 {
+        if self.is_usage() {
+            2
+        } else {
+            3
+        }
     }
 }
 
@@ -161,6 +172,39 @@ pub struct LandSummary {
     pub stop: String,
     /// Link health counters at the end.
     pub health: HealthSnapshot,
+    /// Every fault the daemon reported, in order (time in s, text).
+    pub faults: Vec<FaultNote>,
+    /// Fault counts (servo faults, silences, holds, overruns, tip-overs, saturated legs).
+    pub fault_counts: FaultCounts,
+    /// Servos faulted when the run ended: (ID, why).
+    pub servos_faulted_at_end: Vec<(u8, String)>,
+    /// The gear tipped: estimated or true |roll| or |pitch| beyond 45 deg.
+    pub tipped: bool,
+    /// Legs that sat at their stroke limit while the body was not level.
+    pub saturated_legs: Vec<String>,
+    /// The daemon's error, when it stopped on one (start-up, a vanished port).
+    pub error: Option<String>,
+    /// The error came before the first cycle (start-up).
+    pub startup_failed: bool,
+    /// A link vanished during the run.
+    pub port_lost: bool,
+    /// Goal Positions the simulated servos received, per servo: (writes, min, max) as seen on
+    /// the simulator's side of the wire.
+    pub wire_goals: [(u64, u16, u16); 8],
+    /// One line: what happened (locked; not locked and why).
+    pub verdict: String,
+    /// The exit code `land` returns for this landing (0 locked, 1 not locked, 3 a servo or a
+    /// link faulted at the end, 4 tipped or body contact).
+    pub exit_code: u8,
+}
+
+/// A fault as the summary lists it.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct FaultNote {
+    /// Host time, s.
+    pub t_s: f64,
+    /// What the daemon said.
+    pub text: String,
 }
 
 impl LandSummary {
@@ -246,7 +290,66 @@ impl LandSummary {
             "  run            {} cycles, {:.2} s simulated, stopped: {}",
             self.cycles, self.duration_s, self.stop
         );
+        let c = &self.fault_counts;
+        let _ = writeln!(
+            s,
+            "  faults         {} servo, {} telemetry silences, {} holds ({} cycles), {} overruns, {} tipped, {} saturated legs",
+            c.servo_faults, c.telemetry_silences, c.holds, c.hold_cycles, c.overruns, c.tipped, c.saturated_legs
+        );
+        for f in &self.faults {
+            let _ = writeln!(s, "    {:7.2} s  {}", f.t_s, f.text);
+        }
+        let _ = writeln!(
+            s,
+            "  verdict        {} (exit {})",
+            self.verdict, self.exit_code
+        );
         s
+    }
+
+    /// Fills `verdict` and `exit_code` from the other fields.
+    pub fn conclude(&mut self) {
+        let (code, verdict) = if let Some(e) = self.error.as_ref().filter(|_| !self.tipped) {
+            (3, format!("NOT LOCKED: {e}"))
+        } else if self.tipped || self.body_contact {
+            (
+                4,
+                format!(
+                    "NOT LOCKED: {}",
+                    if self.tipped {
+                        "the gear tipped"
+                    } else {
+                        "body contact"
+                    }
+                ),
+            )
+        } else if !self.servos_faulted_at_end.is_empty() {
+            let list: Vec<String> = self
+                .servos_faulted_at_end
+                .iter()
+                .map(|(id, why)| format!("servo {id} {why}"))
+                .collect();
+            (3, format!("NOT LOCKED: {}", list.join("; ")))
+        } else if self.locked {
+            (0, "LOCKED".to_owned())
+        } else if !self.saturated_legs.is_empty() {
+            (
+                1,
+                format!(
+                    "NOT LOCKED: legs {} saturated (at the stroke limit, body not level)",
+                    self.saturated_legs.join(", ")
+                ),
+            )
+        } else if self.fault_counts.telemetry_silences > 0 && self.lock_s.is_none() {
+            (
+                1,
+                format!("NOT LOCKED: telemetry silent, stopped: {}", self.stop),
+            )
+        } else {
+            (1, format!("NOT LOCKED, stopped: {}", self.stop))
+        };
+        self.exit_code = code;
+        self.verdict = verdict;
     }
 }
 
@@ -260,7 +363,7 @@ pub trait LandObserver: Observer {
     /// The start-up checks' report (servo identities, EEPROM values read).
     fn on_startup(&mut self, _report: &StartupReport) {}
     /// The plant's ground truth of this cycle, called just before [`Observer::on_cycle`].
-    fn on_truth(&mut self, _truth: &GroundTruth) {}
+    fn on_truth(&mut self, _truth: &crate::record::Truth) {}
 }
 
 /// A plain [`Observer`] as a [`LandObserver`] without the extra hooks.
@@ -342,8 +445,12 @@ impl Observer for SummaryObserver<'_, '_> {
                 .max(truth.pitch.to_degrees().abs());
         }
         self.summary.health = report.health;
+        self.summary.fault_counts = report.faults;
+        if truth.roll.abs() > TIPPED_RAD || truth.pitch.abs() > TIPPED_RAD {
+            self.summary.tipped = true;
+        }
         if let Some(extra) = self.extra.as_deref_mut() {
-            extra.on_truth(&truth);
+            extra.on_truth(&recorder_truth(&truth));
             extra.on_cycle(report);
         }
         self.last_truth = Some(truth);
@@ -377,12 +484,36 @@ impl Observer for SummaryObserver<'_, '_> {
                 self.summary.touchdown_s = [None; 4];
                 self.summary.all_down_s = None;
             }
+            CycleEvent::Tipped { .. } => self.summary.tipped = true,
+            CycleEvent::LegSaturated { leg } => {
+                self.summary.saturated_legs.push(format!("{leg:?}"));
+            }
             _ => {}
         }
-        tracing::info!(t, "{event}");
+        if event.is_fault() {
+            self.summary.faults.push(FaultNote {
+                t_s: host_time.as_secs_f64(),
+                text: event.to_string(),
+            });
+        }
         if let Some(extra) = self.extra.as_deref_mut() {
             extra.on_event(host_time, board_time_us, event);
         }
+    }
+}
+
+/// The plant's ground truth in the recorder's own type (the recorder does not know hil/).
+fn recorder_truth(t: &GroundTruth) -> crate::record::Truth {
+    crate::record::Truth {
+        time_s: t.time,
+        com_m: t.com_position,
+        vel_m_s: t.com_velocity,
+        rpy_rad: [t.roll, t.pitch, t.yaw],
+        feet_m: t.feet_world,
+        foot_in_contact: t.foot_in_contact,
+        normal_force_n: t.foot_normal_force,
+        body_contact: t.body_contact,
+        rope_tension_n: t.rope_tension,
     }
 }
 
@@ -538,11 +669,15 @@ pub async fn land_with(
         extra,
     };
 
-    let reason = match (&ports.bus, &ports.telemetry, &ports.single) {
+    let driven = match (&ports.bus, &ports.telemetry, &ports.single) {
         (Some(bus), Some(tel), _) => {
             let bus_io = open_serial(bus.open_path(), config.link.baud, false)?.stream;
             let tel_io = open_serial(tel.open_path(), config.link.telemetry_baud, false)?.stream;
             let mut daemon = Daemon::new(bus_io, tel_io, config, pacing, health)?;
+            daemon.set_port_names(PortNames {
+                bus: bus.open_path().display().to_string(),
+                telemetry: tel.open_path().display().to_string(),
+            });
             drive(
                 &mut daemon,
                 &mut observer,
@@ -550,7 +685,7 @@ pub async fn land_with(
                 opts.settle_after_lock,
                 max_cycles,
             )
-            .await?
+            .await
         }
         (_, _, Some(single)) => {
             let port = open_serial(single.open_path(), config.link.telemetry_baud, false)?.stream;
@@ -558,6 +693,11 @@ pub async fn land_with(
             let bus_io = link.bus;
             let tel_io = link.telemetry.into_inner();
             let mut daemon = Daemon::new(bus_io, tel_io, config, pacing, health)?;
+            let name = single.open_path().display().to_string();
+            daemon.set_port_names(PortNames {
+                bus: name.clone(),
+                telemetry: name,
+            });
             drive(
                 &mut daemon,
                 &mut observer,
@@ -565,13 +705,35 @@ pub async fn land_with(
                 opts.settle_after_lock,
                 max_cycles,
             )
-            .await?
+            .await
         }
         _ => return Err(LandError::Sim("the simulator served no ports".to_owned())),
     };
 
+    // A daemon failure (a servo missing at start-up, EEPROM, a vanished port) still gives a
+    // summary: what the wire saw and what the daemon said.
+    let (reason, end, error) = match driven {
+        Ok((reason, end)) => (Some(reason), end, None),
+        Err(LandError::Daemon(e)) => (
+            None,
+            EndState {
+                locked: false,
+                faulted: Vec::new(),
+            },
+            Some(e),
+        ),
+        Err(e) => return Err(e),
+    };
     let mut summary = observer.summary.clone();
-    summary.stop = format!("{reason:?}").to_lowercase();
+    summary.stop = reason.map_or_else(|| "error".to_owned(), |r| format!("{r:?}").to_lowercase());
+    if let Some(e) = &error {
+        summary.error = Some(e.to_string());
+        summary.port_lost = e.is_port_lost();
+        summary.startup_failed = summary.cycles == 0;
+    }
+    // Locked means locked with every servo answering, in its limits, without alarm.
+    summary.locked = summary.locked && end.locked;
+    summary.servos_faulted_at_end = end.faulted;
     if let (Some(lock), Some(first)) = (summary.lock_s, observer.first_touchdown) {
         summary.touchdown_to_lock_s = Some(lock - first);
     }
@@ -588,11 +750,34 @@ pub async fn land_with(
             .sqrt();
         }
     }
+    // The daemon's last hold goals may still be on their way through the pty: read the
+    // servos' goal watch once it has stopped changing (this only affects the report).
+    let watch = || {
+        sim.with_board(|b| b.goal_watch())
+            .map(|w| (w.writes, w.min, w.max))
+    };
+    let mut seen = watch();
+    for _ in 0..20 {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+        let now = watch();
+        if now == seen {
+            break;
+        }
+        seen = now;
+    }
+    summary.wire_goals = seen;
+    summary.conclude();
     drop(observer);
     if let Err(e) = sim.shutdown() {
         tracing::warn!("simulator shutdown: {e}");
     }
     Ok(summary)
+}
+
+/// What the daemon's core says at the end of a run.
+struct EndState {
+    locked: bool,
+    faulted: Vec<(u8, String)>,
 }
 
 async fn drive<B, T>(
@@ -601,7 +786,7 @@ async fn drive<B, T>(
     stop: &tokio::sync::watch::Receiver<bool>,
     settle: Duration,
     max_cycles: u32,
-) -> Result<StopReason, LandError>
+) -> Result<(StopReason, EndState), LandError>
 where
     B: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
     T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
@@ -609,12 +794,36 @@ where
     if let Some(extra) = observer.extra.as_deref_mut() {
         daemon.bus_mut().set_tap(extra.bus_tap());
     }
-    daemon.start_telemetry().await?;
-    let report = daemon.startup(false).await?;
+    let started = async {
+        daemon.start_telemetry().await?;
+        daemon.startup(false).await
+    }
+    .await;
+    let report = match started {
+        Ok(r) => r,
+        Err(e) => {
+            daemon.shutdown().await;
+            return Err(e.into());
+        }
+    };
     if let Some(extra) = observer.extra.as_deref_mut() {
         extra.on_startup(&report);
     }
-    Ok(daemon
+    let reason = daemon
         .run(observer, stop, Some(settle), Some(max_cycles))
-        .await?)
+        .await?;
+    let core = daemon.core();
+    let faulted = core
+        .servo_faults()
+        .iter()
+        .zip(core.ids())
+        .filter_map(|(f, id)| f.map(|f| (*id, f.to_string())))
+        .collect();
+    Ok((
+        reason,
+        EndState {
+            locked: core.is_locked(),
+            faulted,
+        },
+    ))
 }

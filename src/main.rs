@@ -11,17 +11,25 @@ use landing_gear::land::{LandError, LandOptions};
 /// Hardware-in-the-loop bridge for the adaptive robotic landing gear: the landing controller
 /// off-board, the simulator behind a virtual serial device, and the lab's tools.
 #[derive(Debug, Parser)]
-#[command(name = "landing-gear", version, about)]
+#[command(name = "landing-gear", version, about, after_help = EXIT_CODES)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
 }
 
+/// The exit-code contract, shown by `--help`.
+const EXIT_CODES: &str =
+    "Exit codes: 0 success (land, run: locked); 1 the job ran and the answer is no \
+(not locked); 2 usage, configuration or input file; 3 hardware, start-up or port (a servo missing \
+or faulted, EEPROM mismatch, a vanished port); 4 tipped or body contact (land, run).";
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Land once in the simulator through real ptys and print a summary (the default command).
+    #[command(after_help = EXIT_CODES)]
     Land(LandArgs),
     /// Drive the real prototype (or any pty pair) with the landing controller.
+    #[command(after_help = EXIT_CODES)]
     Run(landing_gear::run::RunArgs),
     /// Serve the simulated prototype on ptys until interrupted or the scenario ends.
     Sim(landing_gear::sim::SimArgs),
@@ -189,14 +197,13 @@ fn land(args: LandArgs) -> ExitCode {
                 summary.to_text()
             };
             let _ = std::io::stdout().write_all(text.as_bytes());
-            if summary.locked {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::from(1)
+            if summary.exit_code != 0 {
+                let _ = writeln!(std::io::stderr(), "landing-gear: {}", summary.verdict);
             }
+            ExitCode::from(summary.exit_code)
         }
         Err(LandOrRecord::Land(e)) => {
-            let code = if e.is_usage() { 2 } else { 1 };
+            let code = e.exit_code();
             fail(e, code)
         }
         Err(LandOrRecord::Record(e)) => fail(e, 1),
@@ -262,12 +269,16 @@ fn main() -> ExitCode {
                 Err(e) => return fail(e, 1),
             };
             match rt.block_on(landing_gear::run::run(args)) {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(
-                    e @ (landing_gear::run::RunError::Config(_)
-                    | landing_gear::run::RunError::Usage(_)),
-                ) => fail(e, 2),
-                Err(e) => fail(e, 1),
+                Ok(outcome) => {
+                    if outcome.exit_code() != 0 {
+                        let _ = writeln!(std::io::stderr(), "landing-gear: {outcome}");
+                    }
+                    ExitCode::from(outcome.exit_code())
+                }
+                Err(e) => {
+                    let code = e.exit_code();
+                    fail(e, code)
+                }
             }
         }
         Command::Sim(args) => match landing_gear::sim::run_sim(args) {

@@ -4,7 +4,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use crate::config::{Arrangement, ConfigError, DaemonConfig};
-use crate::daemon::{Daemon, DaemonError, NoObserver, Observer, Pacing, StartupReport};
+use crate::daemon::{
+    Daemon, DaemonError, NoObserver, Observer, Pacing, PortNames, StartupReport, StopReason,
+};
 use crate::health::LinkHealth;
 use crate::telemetry_client::SingleLink;
 use crate::transport::{open_serial, TransportError};
@@ -62,6 +64,57 @@ pub enum RunError {
     Record(#[from] crate::record::RecordError),
 }
 
+impl RunError {
+    /// The exit code: 2 usage or configuration, 3 hardware, start-up or port.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Config(_) | Self::Usage(_) => 2,
+            Self::Transport(_) | Self::Daemon(_) | Self::Record(_) => 3,
+        }
+    }
+}
+
+/// How a `run` session ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunOutcome {
+    /// Why the loop stopped.
+    pub reason: StopReason,
+    /// Locked at the end, every servo answering.
+    pub locked: bool,
+    /// Servos faulted at the end: (ID, why).
+    pub faulted: Vec<(u8, String)>,
+}
+
+impl RunOutcome {
+    /// 0 locked; 1 not locked; 3 a servo faulted at the end; 4 tipped.
+    pub fn exit_code(&self) -> u8 {
+        if self.reason == StopReason::Tipped {
+            4
+        } else if !self.faulted.is_empty() {
+            3
+        } else if self.locked {
+            0
+        } else {
+            1
+        }
+    }
+}
+
+impl std::fmt::Display for RunOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "stopped: {:?}; ", self.reason)?;
+        if self.locked {
+            f.write_str("locked")?;
+        } else {
+            f.write_str("not locked")?;
+        }
+        for (id, why) in &self.faulted {
+            write!(f, "; servo {id} {why}")?;
+        }
+        Ok(())
+    }
+}
+
 impl RunArgs {
     /// The configuration with command-line overrides applied.
     pub fn resolved_config(&self) -> Result<DaemonConfig, RunError> {
@@ -103,8 +156,9 @@ fn report_startup(r: &StartupReport) {
     }
 }
 
-/// Runs the daemon until Ctrl-C or SIGTERM; the legs hold where they are on the way out.
-pub async fn run(args: RunArgs) -> Result<(), RunError> {
+/// Runs the daemon until Ctrl-C or SIGTERM; the legs hold where they are on the way out, on
+/// every path (signal, lock, error).
+pub async fn run(args: RunArgs) -> Result<RunOutcome, RunError> {
     let cfg = args.resolved_config()?;
     let pacing = if args.lockstep {
         Pacing::Lockstep
@@ -151,7 +205,7 @@ async fn drive_session(
     health: Arc<LinkHealth>,
     stop_rx: &tokio::sync::watch::Receiver<bool>,
     recorder: Option<&mut crate::record::DaemonRecorder>,
-) -> Result<(), RunError> {
+) -> Result<RunOutcome, RunError> {
     match cfg.link.arrangement {
         Arrangement::Split => {
             let bus_path = cfg.link.bus_path.clone().ok_or_else(|| {
@@ -165,7 +219,11 @@ async fn drive_session(
             let bus = open_serial(&bus_path, cfg.link.baud, cfg.link.low_latency)?;
             let tel = open_serial(&tel_path, cfg.link.telemetry_baud, cfg.link.low_latency)?;
             let mut d = Daemon::new(bus.stream, tel.stream, cfg, pacing, health)?;
-            drive(&mut d, recorder, stop_rx, args.write_eeprom).await?;
+            d.set_port_names(PortNames {
+                bus: bus_path.display().to_string(),
+                telemetry: tel_path.display().to_string(),
+            });
+            drive(&mut d, recorder, stop_rx, args.write_eeprom).await
         }
         Arrangement::Single => {
             let path = cfg.link.single_path.clone().ok_or_else(|| {
@@ -174,10 +232,14 @@ async fn drive_session(
             let port = open_serial(&path, cfg.link.telemetry_baud, cfg.link.low_latency)?;
             let link = SingleLink::spawn(port.stream, health.clone());
             let mut d = Daemon::new(link.bus, link.telemetry.into_inner(), cfg, pacing, health)?;
-            drive(&mut d, recorder, stop_rx, args.write_eeprom).await?;
+            let name = path.display().to_string();
+            d.set_port_names(PortNames {
+                bus: name.clone(),
+                telemetry: name,
+            });
+            drive(&mut d, recorder, stop_rx, args.write_eeprom).await
         }
     }
-    Ok(())
 }
 
 async fn drive<B, T>(
@@ -185,7 +247,7 @@ async fn drive<B, T>(
     mut recorder: Option<&mut crate::record::DaemonRecorder>,
     stop: &tokio::sync::watch::Receiver<bool>,
     write_eeprom: bool,
-) -> Result<(), RunError>
+) -> Result<RunOutcome, RunError>
 where
     B: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
     T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
@@ -193,7 +255,19 @@ where
     if let Some(r) = recorder.as_deref_mut() {
         d.bus_mut().set_tap(r.take_bus_tap());
     }
-    let report = d.startup(write_eeprom).await?;
+    let started = async {
+        d.start_telemetry().await?;
+        d.startup(write_eeprom).await
+    }
+    .await;
+    let report = match started {
+        Ok(r) => r,
+        Err(e) => {
+            // Start-up failed before torque-on: leave the legs as they are, the LED off.
+            d.shutdown().await;
+            return Err(e.into());
+        }
+    };
     report_startup(&report);
     if let Some(r) = recorder.as_deref_mut() {
         r.record_startup(&report);
@@ -203,9 +277,19 @@ where
         Some(r) => r,
         None => &mut none,
     };
-    d.start_telemetry().await?;
     tracing::info!("running at {:?} per cycle; Ctrl-C to stop", d.period());
     let reason = d.run(observer, stop, None, None).await?;
     tracing::info!(?reason, health = %serde_json::to_string(&d.health()).unwrap_or_default(), "stopped; legs held");
-    Ok(())
+    let core = d.core();
+    let faulted = core
+        .servo_faults()
+        .iter()
+        .zip(core.ids())
+        .filter_map(|(f, id)| f.map(|f| (*id, f.to_string())))
+        .collect();
+    Ok(RunOutcome {
+        reason,
+        locked: core.is_locked(),
+        faulted,
+    })
 }

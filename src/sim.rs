@@ -71,7 +71,7 @@ pub struct SimArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Faults on top of the scenario's [faults], e.g.
-    /// "drop=0.01,corrupt=0.005,latency_us=200,echo,silent=3,overload=5@2s,telemetry_loss=0.1,board_flap=2s/1s".
+    /// "drop=0.01,corrupt=0.005,latency_us=200,echo,silent=3,overload=5@2s,telemetry_loss=0.1,board_flap=2s/1s,port_loss=bus@2s".
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<String>,
     /// Simulated seconds per wall-clock second (real-time clock only).

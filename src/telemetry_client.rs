@@ -195,6 +195,27 @@ where
         }
     }
 
+    /// The next event before `deadline`, `None` when it passes; the caller decides whether
+    /// that counts as a timeout (the lockstep wait polls in slices and counts one per frame).
+    /// Cancel safe.
+    pub async fn recv_until_quiet(
+        &mut self,
+        deadline: Instant,
+    ) -> Result<Option<BoardEvent>, TelemetryClientError> {
+        loop {
+            if let Some(event) = self.poll_buffered()? {
+                return Ok(Some(event));
+            }
+            match timeout_at(deadline, self.io.read(&mut self.rx)).await {
+                Ok(read) => {
+                    let k = read.map_err(io_error)?;
+                    self.feed(k)?;
+                }
+                Err(_) => return Ok(None),
+            }
+        }
+    }
+
     /// The next event already buffered or readable right now, without waiting and without
     /// counting a timeout when there is none (the real-time loop drains the link each cycle).
     pub async fn recv_ready(&mut self) -> Result<Option<BoardEvent>, TelemetryClientError> {

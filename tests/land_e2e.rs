@@ -165,7 +165,7 @@ impl landing_gear::daemon::Observer for Events {
         _: Option<u64>,
         event: &landing_gear::daemon::DaemonEvent,
     ) {
-        self.0.push(event.clone());
+        self.0.push(*event);
     }
 }
 
@@ -180,12 +180,22 @@ fn an_overloaded_servo_is_reported_and_the_legs_hold() {
     let mut events = Events::default();
     let s = land_with(opts, Some(&mut events));
     let alarm = events.0.iter().find_map(|e| match e {
-        landing_gear::daemon::DaemonEvent::Alarm { id, bits } => Some((*id, *bits)),
+        landing_gear::daemon::DaemonEvent::ServoFault {
+            id,
+            fault: landing_gear::cycle::ServoFault::Alarm { bits },
+        } => Some((*id, landing_gear_protocol::dxl::ErrorBits(*bits))),
         _ => None,
     });
     let (id, bits) = alarm.expect("an alarm event");
     assert_eq!(id, 3);
     assert!(bits.contains(landing_gear_protocol::dxl::ErrorBits::OVERLOAD));
+    // 3 (a servo faulted) or, when the folded leg lets the body touch, 4.
+    assert!(matches!(s.exit_code, 3 | 4), "{}", s.to_text());
+    assert!(
+        s.faults.iter().any(|f| f.text.contains("servo 3")),
+        "{}",
+        s.to_text()
+    );
     // The alarm's shutdown takes servo 3's torque away (Alarm Shutdown), so its leg may fold;
     // the daemon holds the others and never locks on a faulted gear.
     assert!(!s.locked, "{}", s.to_text());

@@ -275,10 +275,18 @@ fn every_message_type_validates_against_its_schema() {
         EventKind::Alarm,
         EventKind::TelemetrySilent,
         EventKind::TelemetryBack,
+        EventKind::ServoBack,
+        EventKind::Hold,
+        EventKind::Resume,
+        EventKind::Tipped,
+        EventKind::LegSaturated,
+        EventKind::Overrun,
+        EventKind::Stage,
     ] {
         assert!(kinds.contains(&serde_json::to_value(k).unwrap()));
     }
-    assert_eq!(kinds.len(), 8);
+    assert_eq!(kinds.len(), 15);
+    assert_eq!(kinds.len(), EventKind::NAMES.len());
     // And the message types read back from their JSON.
     let e = Event::alarm(h, 7, 0x24);
     assert_eq!(

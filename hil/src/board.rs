@@ -40,12 +40,13 @@ use landing_gear_protocol::telemetry::{
 use crate::plant::{GroundTruth, Plant};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::sensors::{SensorError, SensorSuite};
-use crate::servo::{ServoBus, ServoParams};
+use crate::servo::{GoalWatch, ServoBus, ServoParams, SERVO_COUNT};
 
 /// Bytes the board holds for the host before it starts losing them (counted in `tx_overruns`):
 /// about a second of sensor frames at 1 kHz.
 const HOST_TX_CAPACITY: usize = 64 * 1024;
-/// A partial Dynamixel packet is dropped after this long without a byte (AX firmware).
+/// A partial Dynamixel packet is dropped after this long without a byte (AX firmware). Measured in
+/// board time, so in lockstep only the host's heartbeats make such a gap.
 const BUS_INTER_BYTE_TIMEOUT_US: u64 = 100_000;
 /// Random stream of the telemetry-loss hook (the sensors use streams 1..=6).
 const STREAM_TELEMETRY_LOSS: u64 = 100;
@@ -294,6 +295,9 @@ impl VirtualBoard {
         self.feed_bus(bytes);
     }
 
+    /// Bytes for the servos. A servo that has seen `FF FF ID LEN` waits for all LEN bytes (see
+    /// [`ServoBus`]); only a gap of more than [`BUS_INTER_BYTE_TIMEOUT_US`] of board time since the
+    /// previous byte drops a partial packet, checked when the next bytes come.
     fn feed_bus(&mut self, bytes: &[u8]) {
         if bytes.is_empty() {
             return;
@@ -577,6 +581,12 @@ impl VirtualBoard {
     /// [`crate::servo::EmulatedServo::force_overload`]).
     pub fn servos_mut(&mut self) -> &mut ServoBus {
         &mut self.bus
+    }
+
+    /// The Goal Position values each servo was sent (simulator-side ground truth of what the
+    /// master commanded; see [`GoalWatch`]), index 2 * leg + joint = ID - 1.
+    pub fn goal_watch(&self) -> [GoalWatch; SERVO_COUNT] {
+        self.bus.goal_watch()
     }
 
     /// The sensors (e.g. [`crate::sensors::Vl53l0x::set_failed`]).

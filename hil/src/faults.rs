@@ -6,13 +6,15 @@
 //!   [`FaultyLink`] delay line that the serving loop puts on every link direction;
 //! * board-level faults (a servo that stops answering, a servo in overload alarm, telemetry frames
 //!   lost, a board that disappears and comes back), scheduled in simulated time by
-//!   [`BoardFaultSchedule`] and applied through the virtual board's hooks.
+//!   [`BoardFaultSchedule`] and applied through the virtual board's hooks;
+//! * the loss of a whole port ([`PortLoss`]: a USB adapter that vanishes for good), which the
+//!   serving loop applies by closing that link at the given simulated time.
 //!
 //! The echoing adapter (the host's own bytes come back first, as on a half-duplex TTL adapter
 //! without echo suppression) is a flag the serving loop honours on the bus link.
 //!
 //! Settings come from a scenario's `[faults]` table or from a `--faults SPEC` string, e.g.
-//! `drop=0.01,corrupt=0.005,latency_us=200,echo,silent=3,overload=5@1.5s,telemetry_loss=0.1,board_flap=2s/1s`.
+//! `drop=0.01,corrupt=0.005,latency_us=200,echo,silent=3,overload=5@1.5s,telemetry_loss=0.1,board_flap=2s/1s,port_loss=bus@2s`.
 //! Every random decision comes from a seeded ChaCha stream, so a run is reproducible.
 
 use std::collections::VecDeque;
@@ -47,6 +49,9 @@ pub struct FaultConfig {
     pub telemetry_loss: f64,
     /// The board disappears and comes back periodically (TOML: `board_flap = "2s/1s"`: up 2 s, gone 1 s).
     pub board_flap: Option<BoardFlap>,
+    /// One link vanishes for good at a simulated time, as an unplugged USB adapter does
+    /// (TOML: `port_loss = "bus@2s"`; links `bus`, `telemetry`, `single`).
+    pub port_loss: Option<PortLoss>,
     /// Seed of the fault random streams; `None` derives it from the run's seed.
     pub seed: Option<u64>,
 }
@@ -67,6 +72,67 @@ pub struct BoardFlap {
     pub up_us: u64,
     /// How long the board stays away in each period (µs).
     pub down_us: u64,
+}
+
+/// Which served link a [`PortLoss`] takes away.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PortLink {
+    /// The Dynamixel bus link of the split arrangement (spec `bus`).
+    Bus,
+    /// The telemetry link of the split arrangement (spec `telemetry`).
+    Telemetry,
+    /// The only link of the single-link arrangement (spec `single`).
+    Single,
+}
+
+impl PortLink {
+    /// The spec spelling: `bus`, `telemetry` or `single`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Bus => "bus",
+            Self::Telemetry => "telemetry",
+            Self::Single => "single",
+        }
+    }
+}
+
+impl fmt::Display for PortLink {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for PortLink {
+    type Err = String;
+    /// `bus`, `telemetry` or `single`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim() {
+            "bus" => Ok(Self::Bus),
+            "telemetry" => Ok(Self::Telemetry),
+            "single" => Ok(Self::Single),
+            other => Err(format!(
+                "`{other}` is not a link (expected bus, telemetry or single)"
+            )),
+        }
+    }
+}
+
+/// A port that vanishes for good: from simulated time `at_us` on, the serving loop closes `link`
+/// (a pty's master is closed, so the client's open slave reads end of file and its writes fail; an
+/// in-memory link is shut, so the host end reads end of file and its writes fail). The other link,
+/// if any, keeps working.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PortLoss {
+    /// The link that is lost.
+    pub link: PortLink,
+    /// Simulated time (µs) at which it is lost; 0 = at the first pass of the serving loop.
+    pub at_us: u64,
+}
+
+impl fmt::Display for PortLoss {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}@{}us", self.link, self.at_us)
+    }
 }
 
 /// A `--faults SPEC` string or a `[faults]` value that could not be understood.
@@ -115,7 +181,10 @@ impl FaultConfig {
     /// Items are comma-separated `key=value` (or a bare `echo`). Keys: `drop`, `corrupt`,
     /// `telemetry_loss` (probabilities 0..=1), `latency_us` (integer µs), `echo[=true|false]`,
     /// `silent`, `overload` (`ID[@TIME]`, several joined with `+`: `silent=3+5@2s`),
-    /// `board_flap` (`UP/DOWN`, durations like `2s`, `500ms`, `200us` or bare seconds), `seed` (integer).
+    /// `board_flap` (`UP/DOWN`, durations like `2s`, `500ms`, `200us` or bare seconds),
+    /// `port_loss` (`LINK[@TIME]` with `LINK` one of `bus`, `telemetry` (split arrangement) or
+    /// `single` (single link), e.g. `port_loss=bus@2s`; without a time the link is lost at once),
+    /// `seed` (integer).
     pub fn apply_spec<'a>(&mut self, spec: &'a str) -> Result<(), FaultSpecError> {
         for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
             let (key, value) = match item.split_once('=') {
@@ -169,6 +238,13 @@ impl FaultConfig {
                             .map_err(|r| FaultSpecError::new(item, r))?,
                     )
                 }
+                "port_loss" => {
+                    self.port_loss = Some(
+                        need(value)?
+                            .parse()
+                            .map_err(|r| FaultSpecError::new(item, r))?,
+                    )
+                }
                 "seed" => {
                     self.seed =
                         Some(need(value)?.parse().map_err(|_| {
@@ -178,7 +254,7 @@ impl FaultConfig {
                 _ => return Err(FaultSpecError::new(
                     item,
                     "unknown fault (expected drop, corrupt, latency_us, echo, silent, overload, \
-                         telemetry_loss, board_flap or seed)",
+                         telemetry_loss, board_flap, port_loss or seed)",
                 )),
             }
         }
@@ -277,6 +353,21 @@ impl FromStr for BoardFlap {
     }
 }
 
+impl FromStr for PortLoss {
+    type Err = String;
+    /// `LINK[@TIME]`, e.g. `bus@2s`, `telemetry@1.5s`, `single@500ms`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (link, at) = match s.split_once('@') {
+            Some((link, at)) => (link, Some(at)),
+            None => (s, None),
+        };
+        Ok(Self {
+            link: link.parse()?,
+            at_us: at.map(parse_duration_us).transpose()?.unwrap_or(0),
+        })
+    }
+}
+
 fn de_probability<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     let p = f64::deserialize(d)?;
     if (0.0..=1.0).contains(&p) {
@@ -313,6 +404,13 @@ impl<'de> Deserialize<'de> for ServoFault {
 }
 
 impl<'de> Deserialize<'de> for BoardFlap {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(de::Error::custom)
+    }
+}
+
+impl<'de> Deserialize<'de> for PortLoss {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let s = String::deserialize(d)?;
         s.parse().map_err(de::Error::custom)

@@ -4,7 +4,8 @@
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
 use landing_gear_hil::faults::{
-    BoardFaultAction, BoardFaultSchedule, BoardFlap, FaultConfig, FaultyLink, ServoFault,
+    BoardFaultAction, BoardFaultSchedule, BoardFlap, FaultConfig, FaultyLink, PortLink, PortLoss,
+    ServoFault,
 };
 
 fn pattern(n: usize) -> Vec<u8> {
@@ -169,6 +170,83 @@ fn spec_parses_every_fault_and_rejects_nonsense() {
             "error names the item: {err}"
         );
     }
+}
+
+#[test]
+fn port_loss_spec_names_a_link_and_a_simulated_time() {
+    for (spec, link, at_us) in [
+        ("port_loss=bus@2s", PortLink::Bus, 2_000_000),
+        ("port_loss=telemetry@1.5s", PortLink::Telemetry, 1_500_000),
+        ("port_loss=single@250ms", PortLink::Single, 250_000),
+        ("port_loss = bus @ 200us", PortLink::Bus, 200),
+        ("port_loss=telemetry", PortLink::Telemetry, 0),
+    ] {
+        let c = FaultConfig::from_spec(spec).unwrap();
+        assert_eq!(c.port_loss, Some(PortLoss { link, at_us }), "{spec}");
+        assert!(!c.is_clean() && !c.has_byte_faults(), "{spec}");
+    }
+    // Combined with the other faults; a later item replaces an earlier one (a scalar key).
+    let c =
+        FaultConfig::from_spec("drop=0.01,port_loss=bus@1s,seed=3,port_loss=single@2s").unwrap();
+    assert_eq!(
+        c.port_loss,
+        Some(PortLoss {
+            link: PortLink::Single,
+            at_us: 2_000_000
+        })
+    );
+    assert_eq!((c.drop, c.seed), (0.01, Some(3)));
+    // Over a scenario table.
+    let mut t: FaultConfig = toml::from_str("port_loss = \"telemetry@3s\"\n").unwrap();
+    t.apply_spec("port_loss=bus@500ms").unwrap();
+    assert_eq!(
+        t.port_loss,
+        Some(PortLoss {
+            link: PortLink::Bus,
+            at_us: 500_000
+        })
+    );
+
+    for (bad, needle) in [
+        ("port_loss=usb@2s", "not a link"),
+        ("port_loss=bus@soon", "not a duration"),
+        ("port_loss=bus@-1s", "non-negative"),
+        ("port_loss=", "missing value"),
+        ("port_loss", "missing value"),
+    ] {
+        let err = FaultConfig::from_spec(bad).unwrap_err();
+        assert!(err.to_string().contains(needle), "{bad}: {err}");
+        assert!(err.to_string().contains(bad), "error names the item: {err}");
+    }
+    let err = FaultConfig::from_spec("port_lost=bus@1s").unwrap_err();
+    assert!(
+        err.to_string().contains("port_loss"),
+        "the unknown-fault message lists port_loss: {err}"
+    );
+}
+
+#[test]
+fn port_loss_toml_is_a_link_at_time_string() {
+    let c: FaultConfig = toml::from_str("port_loss = \"bus@2s\"\n").unwrap();
+    assert_eq!(
+        c.port_loss,
+        Some(PortLoss {
+            link: PortLink::Bus,
+            at_us: 2_000_000
+        })
+    );
+    let err = toml::from_str::<FaultConfig>("\nport_loss = \"serial@2s\"\n").unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("not a link") && msg.contains("line 2"),
+        "{msg}"
+    );
+    assert!(toml::from_str::<FaultConfig>("port_loss = 2").is_err());
+    assert_eq!(
+        "telemetry@1.5s".parse::<PortLoss>().unwrap().to_string(),
+        "telemetry@1500000us"
+    );
+    assert_eq!(PortLink::Single.to_string(), "single");
 }
 
 #[test]

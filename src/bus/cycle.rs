@@ -99,6 +99,20 @@ where
         budget: Duration,
         cursor: &mut usize,
     ) -> Result<PositionReadout, BusError> {
+        self.read_present_positions_skipping(budget, cursor, 0)
+            .await
+    }
+
+    /// [`read_present_positions`](Self::read_present_positions) that leaves out the servos in
+    /// `skip` (bit `i` = servo index `i`) and stops after two consecutive timeouts: a bus whose
+    /// parsers are stalled by a corrupted packet answers nobody until they resync, so waiting
+    /// out every servo's timeout would only cost time.
+    pub async fn read_present_positions_skipping(
+        &mut self,
+        budget: Duration,
+        cursor: &mut usize,
+        skip: u8,
+    ) -> Result<PositionReadout, BusError> {
         let cost = self.position_read_cost();
         let fits = if cost.is_zero() {
             SERVO_COUNT
@@ -110,11 +124,20 @@ where
         let ids = self.config().ids;
         let mut out = PositionReadout::default();
         let first = *cursor % SERVO_COUNT;
-        for k in 0..planned {
-            if k > 0 && start.elapsed() + cost > budget {
+        let mut timeouts_in_a_row = 0;
+        let mut visited = 0;
+        for k in 0..SERVO_COUNT {
+            if out.attempted >= planned || timeouts_in_a_row >= 2 {
+                break;
+            }
+            if out.attempted > 0 && start.elapsed() + cost > budget {
                 break;
             }
             let i = (first + k) % SERVO_COUNT;
+            visited += 1;
+            if skip & (1 << i) != 0 {
+                continue;
+            }
             out.attempted += 1;
             match self
                 .read_with_retries(ids[i], addr::PRESENT_POSITION, 2, 0)
@@ -132,10 +155,17 @@ where
                 Err(e @ (BusError::Closed | BusError::Io(_) | BusError::WriteStalled { .. })) => {
                     return Err(e)
                 }
-                Err(e) => out.failures[i] = Some(e),
+                Err(e) => {
+                    if matches!(e, BusError::Timeout { .. }) {
+                        timeouts_in_a_row += 1;
+                    }
+                    out.failures[i] = Some(e);
+                    continue;
+                }
             }
+            timeouts_in_a_row = 0;
         }
-        *cursor = (first + out.attempted) % SERVO_COUNT;
+        *cursor = (first + visited) % SERVO_COUNT;
         Ok(out)
     }
 }

@@ -31,7 +31,10 @@ use landing_gear_protocol::dxl::ErrorBits;
 
 pub use cycle::PositionReadout;
 pub use error::{BusError, Corruption};
-pub use event::{channel_tap, BusEvent, BusTap, Direction, OwnedBusEvent};
+pub use event::{
+    channel_tap, ring_tap, BusEvent, BusRing, BusRingCounters, BusSlot, BusTap, Direction,
+    OwnedBusEvent, RingFull, BUS_SLOT_BYTES,
+};
 pub use master::DxlMaster;
 
 use crate::config::{DaemonConfig, SERVO_COUNT};

@@ -376,12 +376,17 @@ impl Controller {
         self.output = self.initial_output;
     }
 
-    /// One control cycle.
-    pub fn step(&mut self, m: &Measurements) -> &Output {
-        let mut events = Events::default();
+    /// Only the estimation part of a cycle: clock, range and FSR filters, attitude. The landing
+    /// state (stage, touch latches, leg adjustments, attitude-law memory) does not move, and no
+    /// goal changes. The daemon calls this while the legs hold, so the attitude stays current
+    /// (a tip-over is still seen) and resuming does not integrate over the whole hold.
+    /// Returns the estimated (roll, pitch), rad.
+    pub fn observe(&mut self, m: &Measurements) -> (f64, f64) {
         let dt_us = self.advance_clock(m);
-        let dt = dt_us as f64 * 1e-6;
+        self.estimate(m, dt_us as f64 * 1e-6)
+    }
 
+    fn estimate(&mut self, m: &Measurements, dt: f64) -> (f64, f64) {
         self.filter_range(m);
         // App. C footSensors low-pass (alpha1 0.75 per 50 ms), kept in f64: the firmware's
         // `int` storage truncated and could never climb the last count toward the input.
@@ -391,6 +396,15 @@ impl Controller {
         let (roll, pitch) = self.estimator.update(m.accel, m.gyro, dt);
         self.state.roll_rad = roll;
         self.state.pitch_rad = pitch;
+        (roll, pitch)
+    }
+
+    /// One control cycle.
+    pub fn step(&mut self, m: &Measurements) -> &Output {
+        let mut events = Events::default();
+        let dt_us = self.advance_clock(m);
+        let dt = dt_us as f64 * 1e-6;
+        self.estimate(m, dt);
 
         let mut vz = [0.0; 4];
         let mut cmd = AttitudeCommand::default();

@@ -1,5 +1,29 @@
-//! The daemon's recorder: a [`daemon::Observer`](crate::daemon::Observer) that writes every
+//! The daemon's recorder: a [`daemon::Observer`](crate::daemon::Observer) that records every
 //! cycle of a session (`run --record`, `land --record`) to an MCAP file.
+//!
+//! # Threads
+//!
+//! Nothing slow runs on the control task. [`Observer::on_cycle`] and [`Observer::on_event`]
+//! copy the cycle's numbers into a fixed-size record (no heap allocation, no formatting) and
+//! `try_send` it into a bounded queue allocated up front ([`RecorderOptions::queue_capacity`]).
+//! A writer thread drains the queue and does everything else: the JSON messages, the
+//! kinematics of `/present`, event text, zstd, the MCAP chunks and their `fdatasync`. The bus
+//! tap ([`DaemonRecorder::take_bus_tap`]) copies every packet into a ring of preallocated slots
+//! ([`crate::bus::ring_tap`]) that the same thread drains.
+//!
+//! When the writer falls behind, a full queue or ring drops the record or packet and counts it
+//! ([`RecorderOptions::queue_full`]: in real time the control task never waits; in lockstep it
+//! waits for the writer by default, since no simulated time passes meanwhile and `replay` wants
+//! every cycle). The counts so far are on every `/health` message
+//! (`recorder_dropped_records`, `recorder_dropped_bus_packets`); the totals are in the
+//! `recorder` metadata record ([`METADATA_RECORDER`]) written when the file is closed, and in
+//! [`RecordSummary::dropped`].
+//!
+//! # Crash safety
+//!
+//! The writer closes and syncs its chunk every [`RecorderOptions::flush_interval_ns`] of wall
+//! time (500 ms), whatever the clock of the recording: a SIGKILL loses that plus what the queue
+//! still held, about a second at most.
 //!
 //! # Clocks
 //!
@@ -10,35 +34,46 @@
 //! nanoseconds since the Unix epoch. The `test` metadata says which (`host_clock`,
 //! `host_origin_ns`). Board time is the sensor sample's unwrapped board clock.
 //!
-//! `/bus` packets are taken from the bus master's tap and written at the end of the cycle they
-//! belong to; in lockstep they carry the cycle's (virtual) host time, because no simulated time
-//! passes while the bus is busy; in real time their own tap time.
+//! `/bus` packets are written with the cycle they belong to (the packets the tap saw before
+//! that cycle's report); in lockstep they carry the cycle's (virtual) host time, because no
+//! simulated time passes while the bus is busy; in real time their own tap time. Packets after
+//! the last cycle (the shutdown hold) carry the last cycle's time in lockstep.
 //!
 //! Recording never stops the daemon: the first write error is logged, recording stops, and
 //! [`DaemonRecorder::finish`] returns the error.
 
-use std::collections::BTreeMap;
-use std::path::Path;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::Duration;
-
-use landing_gear_hil::plant::GroundTruth;
-use tokio::sync::mpsc;
 
 use super::messages::{
     BusDir, BusPacket, ControllerState, Estimate, Event, EventKind, Goals, Led, LinkHealth,
     Present, SimTruth, Stage, Stamp, TelemetryRaw,
 };
 use super::recorder::{
-    host_time_ns_now, RecordSummary, Recorder, RecorderOptions, TestInfo, METADATA_EEPROM,
+    host_time_ns_now, DropCounts, QueueFull, RecordSummary, Recorder, RecorderOptions, TestInfo,
+    METADATA_EEPROM, METADATA_RECORDER,
 };
 use super::RecordError;
-use crate::bus::{channel_tap, BusTap, Direction, OwnedBusEvent};
+use crate::bus::{ring_tap, BusRing, BusRingCounters, BusTap, Direction, RingFull};
 use crate::config::{DaemonConfig, SERVO_COUNT};
 use crate::controller::{self, ticks_to_angle, LedMode, Leg, LegGeometry};
 use crate::cycle::ServoFault;
 use crate::daemon::{CycleReport, DaemonEvent, Observer, Pacing, StartupReport};
 use crate::health::HealthSnapshot;
 use crate::land::{LandError, LandObserver, LandPlan, LandSummary};
+use crate::telemetry_client::SensorSample;
+
+/// Longest wait of a record or bus packet for room in [`QueueFull::Wait`] mode.
+const WAIT_LIMIT: Duration = Duration::from_secs(2);
+/// How often a waiting record looks for room.
+const WAIT_POLL: Duration = Duration::from_micros(50);
+/// Shortest sleep of an idle writer between flush checks (keeps a zero interval from spinning).
+const MIN_WRITER_WAIT: Duration = Duration::from_millis(1);
 
 /// `test` metadata key: how to read `host_time_ns` (virtual or wall clock).
 pub const META_HOST_CLOCK: &str = "host_clock";
@@ -147,58 +182,163 @@ fn led(l: LedMode) -> Led {
     }
 }
 
-fn health(h: &HealthSnapshot, tick: u32, stamp: Stamp) -> LinkHealth {
-    LinkHealth {
-        stamp,
-        telemetry_frames: h.telemetry.received,
-        telemetry_lost_frames: h.telemetry.lost_frames,
-        telemetry_bad_frames: h.telemetry.crc_failures,
-        telemetry_dropped_bytes: h.telemetry.dropped_bytes,
-        bus_requests: h.bus.sent,
-        bus_replies: h.bus.received,
-        bus_timeouts: h.bus.timeouts,
-        bus_bad_replies: h.bus.checksum_failures + h.bus.wrong_id,
-        bus_retries: h.bus.retries,
-        cycles: u64::from(tick),
-        // The daemon does not count overruns; lockstep cannot overrun.
-        cycle_overruns: 0,
-        board_rx_dropped_bytes: None,
-        board_rx_crc_failures: None,
-        board_tx_overruns: None,
-        board_bus_overruns: None,
+/// The simulated plant's ground truth of one cycle, as the recorder writes it on `/sim/truth`.
+///
+/// The recorder's own type, so that production code does not depend on the simulator crate:
+/// `land` fills it from the plant's state and hands it over with
+/// [`DaemonRecorder::set_truth`] (or [`LandObserver::on_truth`]) before the cycle's report.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Truth {
+    /// Plant time, s (recorded as the board time of the `/sim/truth` message).
+    pub time_s: f64,
+    /// Centre of mass in the world frame, m (z up).
+    pub com_m: [f64; 3],
+    /// Centre-of-mass velocity in the world frame, m/s.
+    pub vel_m_s: [f64; 3],
+    /// Body roll, pitch, yaw (ZYX), rad.
+    pub rpy_rad: [f64; 3],
+    /// Feet in the world frame, m, legs LF, RF, LB, RB.
+    pub feet_m: [[f64; 3]; 4],
+    /// Whether each foot touches the ground (the recorder derives foot slip from consecutive
+    /// truths while it does).
+    pub foot_in_contact: [bool; 4],
+    /// Normal ground force per foot, N.
+    pub normal_force_n: [f64; 4],
+    /// The body (not a foot) touches the ground.
+    pub body_contact: bool,
+    /// Tension of the pulley rope, N (0 without a pulley).
+    pub rope_tension_n: f64,
+}
+
+/// What the controller's step said, as recorded on `/estimate` and `/controller/state`.
+#[derive(Debug, Clone, Copy)]
+struct StepRecord {
+    roll_rad: f64,
+    pitch_rad: f64,
+    fsr_filtered: [f64; 4],
+    range_filtered_mm: Option<f64>,
+    stage: controller::Stage,
+    touched: [bool; 4],
+    contact: [bool; 4],
+    leg_adjust_m: [f64; 4],
+    /// Change of `leg_adjust_m` since the previous step (computed on the control side, so a
+    /// dropped record does not fold two steps into one).
+    force_output_m: [f64; 4],
+    roll_output_m: f64,
+    pitch_output_m: f64,
+    led: LedMode,
+}
+
+/// One cycle, as numbers: everything the writer needs for that cycle's messages.
+#[derive(Debug, Clone, Copy)]
+struct CycleRecord {
+    tick: u32,
+    host_ns: u64,
+    sample: Option<SensorSample>,
+    step: Option<StepRecord>,
+    /// Goals written this cycle, else the last ones written.
+    goals: [u16; SERVO_COUNT],
+    /// Last known present positions.
+    present: [u16; SERVO_COUNT],
+    read_mask: u8,
+    health: HealthSnapshot,
+    overruns: u32,
+    dropped_records: u64,
+    dropped_bus_packets: u64,
+    /// The truth and the foot slip derived from the previous one.
+    truth: Option<(Truth, [f64; 4])>,
+    /// Bus packets numbered below this belong to this cycle or an earlier one.
+    bus_mark: u64,
+}
+
+/// One daemon event with its clocks; the text is made on the writer side.
+#[derive(Debug, Clone, Copy)]
+struct EventRecord {
+    host_ns: u64,
+    board_time_us: Option<u64>,
+    event: DaemonEvent,
+}
+
+/// What the control task hands the writer each cycle: fixed size, no heap.
+// Inline by design: the queue's slots are allocated up front, and boxing the large variant
+// would allocate on the control task every cycle.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+enum Record {
+    Cycle(CycleRecord),
+    Event(EventRecord),
+}
+
+/// An item of the writer's queue.
+#[allow(clippy::large_enum_variant)] // as for `Record`
+#[derive(Debug)]
+enum Job {
+    Record(Record),
+    /// The `eeprom` metadata and the start-up bus traffic (bus packets below the mark).
+    Startup(BTreeMap<String, String>, u64),
+}
+
+/// Records the control side dropped, shared with the writer so that its final count is right
+/// however the queue ends.
+#[derive(Debug, Default)]
+struct RecordDrops {
+    cycles: AtomicU64,
+    events: AtomicU64,
+}
+
+impl RecordDrops {
+    fn counts(&self) -> DropCounts {
+        DropCounts {
+            cycles: self.cycles.load(Ordering::Relaxed),
+            events: self.events.load(Ordering::Relaxed),
+            ..DropCounts::default()
+        }
     }
+}
+
+/// Whether a job reached the queue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sent {
+    Queued,
+    /// The queue was full: the job was dropped.
+    Dropped,
+    /// The writer is gone (it stopped on an error, or finished).
+    Stopped,
 }
 
 /// Records a daemon session to MCAP: see the [module documentation](self).
 pub struct DaemonRecorder {
-    recorder: Option<Recorder>,
-    error: Option<RecordError>,
+    path: PathBuf,
     pacing: Pacing,
     host_origin_ns: u64,
-    started: tokio::time::Instant,
-    geometry: LegGeometry,
-    bus_tx: Option<mpsc::UnboundedSender<OwnedBusEvent>>,
-    bus_rx: mpsc::UnboundedReceiver<OwnedBusEvent>,
+    wait: bool,
+    tx: Option<SyncSender<Job>>,
+    writer: Option<JoinHandle<Result<RecordSummary, RecordError>>>,
+    tap: Option<BusTap>,
+    bus: BusRingCounters,
+    dropped: Arc<RecordDrops>,
+    truth: Option<Truth>,
+    prev_truth: Option<Truth>,
     present: [u16; SERVO_COUNT],
     last_goal_ticks: [u16; SERVO_COUNT],
     prev_adjust: [f64; 4],
-    truth: Option<GroundTruth>,
-    prev_truth: Option<GroundTruth>,
 }
 
 impl std::fmt::Debug for DaemonRecorder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("DaemonRecorder")
-            .field("recorder", &self.recorder)
+            .field("path", &self.path)
             .field("pacing", &self.pacing)
             .field("host_origin_ns", &self.host_origin_ns)
+            .field("dropped", &self.dropped())
             .finish_non_exhaustive()
     }
 }
 
 impl DaemonRecorder {
-    /// Creates `path` with the test's metadata. `config` supplies the leg geometry for the
-    /// hip-foot heights; `pacing` decides the host clock (virtual in lockstep).
+    /// Creates `path` with the test's metadata and starts the writer thread. `config` supplies
+    /// the leg geometry for the hip-foot heights; `pacing` decides the host clock (virtual in
+    /// lockstep) and, with [`RecorderOptions::queue_full`], whether a full queue drops or waits.
     pub fn create(
         path: impl AsRef<Path>,
         info: &TestInfo,
@@ -206,6 +346,7 @@ impl DaemonRecorder {
         pacing: Pacing,
         options: RecorderOptions,
     ) -> Result<Self, RecordError> {
+        let path = path.as_ref().to_path_buf();
         let host_origin_ns = match pacing {
             Pacing::Lockstep => 0,
             Pacing::Realtime => host_time_ns_now(),
@@ -213,38 +354,92 @@ impl DaemonRecorder {
         let mut info = info.clone();
         info.extra
             .insert(META_HOST_ORIGIN_NS.to_owned(), host_origin_ns.to_string());
-        let recorder = Recorder::create(path, &info, options)?;
-        let (tx, rx) = mpsc::unbounded_channel();
-        Ok(Self {
-            recorder: Some(recorder),
-            error: None,
+        // The writer keeps its own wall-clock flush schedule instead of the log-time one.
+        let recorder = Recorder::create(
+            &path,
+            &info,
+            RecorderOptions {
+                flush_interval_ns: u64::MAX,
+                ..options
+            },
+        )?;
+        let wait = match options.queue_full {
+            QueueFull::ByPacing => pacing == Pacing::Lockstep,
+            QueueFull::Drop => false,
+            QueueFull::Wait => true,
+        };
+        let full = if wait {
+            RingFull::Wait(WAIT_LIMIT)
+        } else {
+            RingFull::Drop
+        };
+        let (tap, ring) = ring_tap(options.bus_capacity, full);
+        let bus = ring.counters();
+        let (tx, rx) = mpsc::sync_channel(options.queue_capacity.max(1));
+        let dropped = Arc::new(RecordDrops::default());
+        let writer = Writer {
+            dropped: Arc::clone(&dropped),
+            recorder,
+            ring,
             pacing,
             host_origin_ns,
             started: tokio::time::Instant::now(),
             geometry: config.kinematics,
-            bus_tx: Some(tx),
-            bus_rx: rx,
+            flush_interval: Duration::from_nanos(options.flush_interval_ns),
+            stall: options.writer_stall,
+            queue_capacity: options.queue_capacity.max(1),
+            bus_capacity: options.bus_capacity.max(1),
+            alarmed: BTreeSet::new(),
+            last_cycle_ns: host_origin_ns,
+            dirty: false,
+            error: None,
+        };
+        let handle = std::thread::Builder::new()
+            .name("lg-recorder".to_owned())
+            .spawn(move || writer.run(rx))
+            .map_err(|e| RecordError::io(&path, e))?;
+        Ok(Self {
+            path,
+            pacing,
+            host_origin_ns,
+            wait,
+            tx: Some(tx),
+            writer: Some(handle),
+            tap: Some(tap),
+            bus,
+            dropped,
+            truth: None,
+            prev_truth: None,
             present: [0; SERVO_COUNT],
             last_goal_ticks: [0; SERVO_COUNT],
             prev_adjust: [0.0; 4],
-            truth: None,
-            prev_truth: None,
         })
     }
 
     /// The tap to install with `daemon.bus_mut().set_tap(...)` before start-up, so `/bus` has
-    /// every packet. Only the first call returns one.
+    /// every packet. Only the first call returns one. It copies into preallocated slots and
+    /// never allocates.
     pub fn take_bus_tap(&mut self) -> Option<BusTap> {
-        self.bus_tx.take().map(channel_tap)
+        self.tap.take()
     }
 
     /// Sets the plant's ground truth to record with the next cycle (`/sim/truth`).
-    pub fn set_truth(&mut self, truth: &GroundTruth) {
+    pub fn set_truth(&mut self, truth: &Truth) {
         self.truth = Some(*truth);
     }
 
+    /// What was dropped so far on the control side (records) and by the bus ring.
+    pub fn dropped(&self) -> DropCounts {
+        DropCounts {
+            bus_packets: self.bus.dropped(),
+            bus_truncated: self.bus.truncated(),
+            ..self.dropped.counts()
+        }
+    }
+
     /// Records the start-up checks: the `eeprom` metadata (one key per servo: model, firmware
-    /// and every EEPROM value read) and the start-up bus traffic.
+    /// and every EEPROM value read) and the start-up bus traffic. Waits for room in the queue
+    /// if need be: it runs once, before the cycles.
     pub fn record_startup(&mut self, report: &StartupReport) {
         let mut entries = BTreeMap::new();
         for (id, model, firmware) in &report.servos {
@@ -255,28 +450,277 @@ impl DaemonRecorder {
             entries.insert(format!("id{id}"), text);
         }
         entries.insert("written".to_owned(), report.eeprom_written.to_string());
-        let host = self.host_ns(Duration::ZERO);
-        self.drain_bus(host, None);
-        self.with(|r| r.write_metadata(METADATA_EEPROM, &entries));
+        let mark = self.bus.written();
+        let _ = self.send(Job::Startup(entries, mark), true);
     }
 
-    /// Writes the summary and footer and closes the file; returns the first error met while
-    /// recording, if any.
+    /// Lets the writer write what is queued, then writes the `recorder` metadata, the summary
+    /// and the footer and closes the file; returns the first error met while recording, if
+    /// any.
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
-        let host = self.host_ns(Duration::ZERO);
-        self.drain_bus(host, None);
-        if let Some(e) = self.error.take() {
-            if let Some(r) = self.recorder.take() {
-                let _ = r.finish();
-            }
-            return Err(e);
-        }
-        match self.recorder.take() {
-            Some(r) => r.finish(),
-            None => Err(RecordError::io(
-                "<recording>",
+        self.close()
+    }
+
+    fn close(&mut self) -> Result<RecordSummary, RecordError> {
+        let Some(handle) = self.writer.take() else {
+            return Err(RecordError::io(
+                &self.path,
                 std::io::Error::other("the recorder was already finished"),
+            ));
+        };
+        // The writer takes what is still queued, then sees the queue closed and finishes.
+        self.tx = None;
+        match handle.join() {
+            Ok(result) => result,
+            Err(_) => Err(RecordError::io(
+                &self.path,
+                std::io::Error::other("the recorder's writer thread panicked"),
             )),
+        }
+    }
+
+    fn host_ns(&self, host_time: Duration) -> u64 {
+        let t = u64::try_from(host_time.as_nanos()).unwrap_or(u64::MAX);
+        self.host_origin_ns.saturating_add(t)
+    }
+
+    /// Queues `job` without allocating; waits for room only when `wait` (and at most
+    /// [`WAIT_LIMIT`]).
+    fn send(&mut self, job: Job, wait: bool) -> Sent {
+        let Some(tx) = &self.tx else {
+            return Sent::Stopped;
+        };
+        let mut job = match tx.try_send(job) {
+            Ok(()) => return Sent::Queued,
+            Err(TrySendError::Full(job)) => job,
+            Err(TrySendError::Disconnected(_)) => {
+                self.tx = None;
+                return Sent::Stopped;
+            }
+        };
+        if !wait {
+            return Sent::Dropped;
+        }
+        let start = std::time::Instant::now();
+        while start.elapsed() < WAIT_LIMIT {
+            std::thread::sleep(WAIT_POLL);
+            job = match tx.try_send(job) {
+                Ok(()) => return Sent::Queued,
+                Err(TrySendError::Full(job)) => job,
+                Err(TrySendError::Disconnected(_)) => {
+                    self.tx = None;
+                    return Sent::Stopped;
+                }
+            };
+        }
+        Sent::Dropped
+    }
+
+    fn submit(&mut self, record: Record) {
+        if self.send(Job::Record(record), self.wait) == Sent::Dropped {
+            let counter = match record {
+                Record::Cycle(_) => &self.dropped.cycles,
+                Record::Event(_) => &self.dropped.events,
+            };
+            counter.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    fn step_record(&mut self, out: &controller::Output) -> StepRecord {
+        let adjust = out.legs.map(|l| l.adjust_m);
+        let force: [f64; 4] = std::array::from_fn(|i| adjust[i] - self.prev_adjust[i]);
+        self.prev_adjust = adjust;
+        StepRecord {
+            roll_rad: out.roll_rad,
+            pitch_rad: out.pitch_rad,
+            fsr_filtered: out.legs.map(|l| l.fsr_filtered),
+            range_filtered_mm: out.range_mm_filtered,
+            stage: out.stage,
+            touched: out.legs.map(|l| l.touched),
+            contact: out.legs.map(|l| l.contact),
+            leg_adjust_m: adjust,
+            force_output_m: force,
+            roll_output_m: out.attitude.roll * out.dt_s,
+            pitch_output_m: out.attitude.pitch * out.dt_s,
+            led: out.led,
+        }
+    }
+
+    /// The pending truth with the foot slip since the previous one.
+    fn truth_record(&mut self) -> Option<(Truth, [f64; 4])> {
+        let t = self.truth.take()?;
+        let prev = self.prev_truth.replace(t);
+        let dt = prev.map_or(0.0, |p| t.time_s - p.time_s);
+        let slip: [f64; 4] = std::array::from_fn(|i| match prev {
+            Some(p) if t.foot_in_contact[i] && dt > 0.0 => {
+                let dx = t.feet_m[i][0] - p.feet_m[i][0];
+                let dy = t.feet_m[i][1] - p.feet_m[i][1];
+                (dx * dx + dy * dy).sqrt() / dt
+            }
+            _ => 0.0,
+        });
+        Some((t, slip))
+    }
+}
+
+impl Drop for DaemonRecorder {
+    /// A recorder dropped without [`finish`](Self::finish) still completes its file (errors are
+    /// logged by the writer).
+    fn drop(&mut self) {
+        if self.writer.is_some() {
+            let _ = self.close();
+        }
+    }
+}
+
+impl Observer for DaemonRecorder {
+    fn on_cycle(&mut self, report: &CycleReport<'_>) {
+        for i in 0..SERVO_COUNT {
+            if let Some(t) = report.readout.ticks(i) {
+                self.present[i] = t;
+            }
+        }
+        if let Some(g) = report.goals {
+            self.last_goal_ticks = *g.ticks();
+        }
+        let step = report.output.map(|out| self.step_record(out));
+        let truth = self.truth_record();
+        let record = CycleRecord {
+            tick: report.tick,
+            host_ns: self.host_ns(report.host_time),
+            sample: report.sample.copied(),
+            step,
+            goals: self.last_goal_ticks,
+            present: self.present,
+            read_mask: report.readout.read_mask(),
+            health: report.health,
+            overruns: report.faults.overruns,
+            dropped_records: self.dropped.counts().records(),
+            dropped_bus_packets: self.bus.dropped(),
+            truth,
+            bus_mark: self.bus.written(),
+        };
+        self.submit(Record::Cycle(record));
+    }
+
+    fn on_event(&mut self, host_time: Duration, board_time_us: Option<u64>, event: &DaemonEvent) {
+        let record = EventRecord {
+            host_ns: self.host_ns(host_time),
+            board_time_us,
+            event: *event,
+        };
+        self.submit(Record::Event(record));
+    }
+}
+
+impl LandObserver for DaemonRecorder {
+    fn bus_tap(&mut self) -> Option<BusTap> {
+        self.take_bus_tap()
+    }
+
+    fn on_startup(&mut self, report: &StartupReport) {
+        self.record_startup(report);
+    }
+
+    fn on_truth(&mut self, truth: &Truth) {
+        self.set_truth(truth);
+    }
+}
+
+/// The writer thread's state: the MCAP file and everything derived on the way to it.
+struct Writer {
+    recorder: Recorder,
+    ring: BusRing,
+    dropped: Arc<RecordDrops>,
+    pacing: Pacing,
+    host_origin_ns: u64,
+    started: tokio::time::Instant,
+    geometry: LegGeometry,
+    flush_interval: Duration,
+    stall: Option<Duration>,
+    queue_capacity: usize,
+    bus_capacity: usize,
+    /// Servo IDs whose alarm has not cleared yet.
+    alarmed: BTreeSet<u8>,
+    last_cycle_ns: u64,
+    /// Something was written since the last flush.
+    dirty: bool,
+    error: Option<RecordError>,
+}
+
+impl Writer {
+    fn run(mut self, rx: Receiver<Job>) -> Result<RecordSummary, RecordError> {
+        if let Some(stall) = self.stall.take() {
+            std::thread::sleep(stall);
+        }
+        let mut next_flush = std::time::Instant::now() + self.flush_interval;
+        while self.error.is_none() {
+            let wait = next_flush
+                .saturating_duration_since(std::time::Instant::now())
+                .max(MIN_WRITER_WAIT);
+            match rx.recv_timeout(wait) {
+                Ok(Job::Record(Record::Cycle(c))) => self.cycle(&c),
+                Ok(Job::Record(Record::Event(e))) => self.event(&e),
+                Ok(Job::Startup(entries, mark)) => self.startup(&entries, mark),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+            let now = std::time::Instant::now();
+            if now >= next_flush {
+                if self.dirty {
+                    self.with(Recorder::flush_timed);
+                    self.dirty = false;
+                }
+                next_flush = now + self.flush_interval;
+            }
+        }
+        // From here on the control side sees a closed queue and never waits for us.
+        drop(rx);
+        self.close()
+    }
+
+    fn close(mut self) -> Result<RecordSummary, RecordError> {
+        // What the bus did after the last cycle (the shutdown hold).
+        self.drain_bus(u64::MAX, self.last_cycle_ns, None);
+        let counters = self.ring.counters();
+        let mut drops = self.dropped.counts();
+        drops.bus_packets = counters.dropped();
+        drops.bus_truncated = counters.truncated();
+        if !drops.is_empty() {
+            tracing::warn!(
+                ?drops,
+                "the recorder's writer fell behind: records were dropped"
+            );
+        }
+        let entries = BTreeMap::from([
+            ("dropped_cycles".to_owned(), drops.cycles.to_string()),
+            ("dropped_events".to_owned(), drops.events.to_string()),
+            (
+                "dropped_bus_packets".to_owned(),
+                drops.bus_packets.to_string(),
+            ),
+            (
+                "truncated_bus_packets".to_owned(),
+                drops.bus_truncated.to_string(),
+            ),
+            ("queue_capacity".to_owned(), self.queue_capacity.to_string()),
+            ("bus_capacity".to_owned(), self.bus_capacity.to_string()),
+        ]);
+        self.with(|r| r.write_metadata(METADATA_RECORDER, &entries));
+        let Self {
+            recorder, error, ..
+        } = self;
+        match error {
+            Some(e) => {
+                // Complete the file as far as it goes; the first error is what matters.
+                let _ = recorder.finish();
+                Err(e)
+            }
+            None => {
+                let mut summary = recorder.finish()?;
+                summary.dropped = drops;
+                Ok(summary)
+            }
         }
     }
 
@@ -290,121 +734,99 @@ impl DaemonRecorder {
         if self.error.is_some() {
             return;
         }
-        if let Some(r) = self.recorder.as_mut() {
-            if let Err(e) = f(r) {
+        match f(&mut self.recorder) {
+            Ok(()) => self.dirty = true,
+            Err(e) => {
                 tracing::error!("recording stopped: {e}");
                 self.error = Some(e);
             }
         }
     }
 
-    /// Writes the tapped bus packets. `cycle_host_ns` stamps them in lockstep.
-    fn drain_bus(&mut self, cycle_host_ns: u64, board_time_us: Option<u64>) {
-        while let Ok(ev) = self.bus_rx.try_recv() {
+    fn startup(&mut self, entries: &BTreeMap<String, String>, mark: u64) {
+        let host = self.host_ns(Duration::ZERO);
+        self.drain_bus(mark, host, None);
+        self.with(|r| r.write_metadata(METADATA_EEPROM, entries));
+    }
+
+    /// Writes the tapped bus packets numbered below `mark`. `cycle_host_ns` stamps them in
+    /// lockstep.
+    fn drain_bus(&mut self, mark: u64, cycle_host_ns: u64, board_time_us: Option<u64>) {
+        while self.error.is_none() {
+            let Some(slot) = self.ring.pop_before(mark) else {
+                return;
+            };
             let host = match self.pacing {
                 Pacing::Lockstep => cycle_host_ns,
-                Pacing::Realtime => self.host_ns(ev.t.saturating_duration_since(self.started)),
+                Pacing::Realtime => self.host_ns(slot.t.saturating_duration_since(self.started)),
             };
-            let dir = match ev.dir {
+            let dir = match slot.dir {
                 Direction::ToBus => BusDir::Tx,
                 Direction::FromBus | Direction::Discarded => BusDir::Rx,
             };
-            let mut packet = BusPacket::new(
-                Stamp {
-                    host_time_ns: host,
-                    board_time_us,
-                },
-                dir,
-                &ev.bytes,
-            );
-            if ev.dir == Direction::Discarded {
+            let stamp = Stamp {
+                host_time_ns: host,
+                board_time_us,
+            };
+            let mut packet = BusPacket::new(stamp, dir, slot.bytes());
+            if slot.dir == Direction::Discarded {
                 packet.summary = format!("discarded: {}", packet.summary);
+            }
+            if slot.is_truncated() {
+                packet.summary = format!(
+                    "{} (truncated: first {} of {} bytes)",
+                    packet.summary,
+                    slot.bytes().len(),
+                    slot.original_len()
+                );
             }
             self.with(|r| r.write(&packet));
         }
     }
 
-    fn write_truth(&mut self, stamp: Stamp) {
-        let Some(t) = self.truth.take() else { return };
-        let dt = self.prev_truth.map_or(0.0, |p| t.time - p.time);
-        let slip: [f64; 4] = std::array::from_fn(|i| match self.prev_truth {
-            Some(p) if t.foot_in_contact[i] && dt > 0.0 => {
-                let dx = t.feet_world[i][0] - p.feet_world[i][0];
-                let dy = t.feet_world[i][1] - p.feet_world[i][1];
-                (dx * dx + dy * dy).sqrt() / dt
-            }
-            _ => 0.0,
-        });
-        let truth = SimTruth {
-            // The plant's own time is the board time of a simulated run.
-            stamp: Stamp::new(stamp.host_time_ns, (t.time * 1e6).round() as u64),
-            com_m: t.com_position,
-            vel_m_s: t.com_velocity,
-            rpy_rad: [t.roll, t.pitch, t.yaw],
-            feet_m: t.feet_world,
-            normal_force_n: t.foot_normal_force,
-            slip_m_s: slip,
-            body_contact: t.body_contact,
-            rope_tension_n: t.rope_tension,
-        };
-        self.prev_truth = Some(t);
-        self.with(|r| r.write(&truth));
-    }
-}
-
-impl Observer for DaemonRecorder {
-    fn on_cycle(&mut self, report: &CycleReport<'_>) {
-        let host = self.host_ns(report.host_time);
-        let board = report.sample.map(|s| s.time_us);
+    fn cycle(&mut self, c: &CycleRecord) {
+        let host = c.host_ns;
+        self.last_cycle_ns = host;
+        let board = c.sample.map(|s| s.time_us);
         let stamp = Stamp {
             host_time_ns: host,
             board_time_us: board,
         };
-        self.drain_bus(host, board);
-        if let Some(s) = report.sample {
+        self.drain_bus(c.bus_mark, host, board);
+        if let Some(s) = &c.sample {
             let raw = TelemetryRaw::from_frame(&s.frame, s.time_us, host);
             self.with(|r| r.write(&raw));
         }
-        if let Some(out) = report.output {
+        if let Some(step) = &c.step {
             let estimate = Estimate {
                 stamp,
-                roll_rad: out.roll_rad,
-                pitch_rad: out.pitch_rad,
-                fsr_filtered: out.legs.map(|l| l.fsr_filtered),
-                range_filtered_mm: out.range_mm_filtered,
+                roll_rad: step.roll_rad,
+                pitch_rad: step.pitch_rad,
+                fsr_filtered: step.fsr_filtered,
+                range_filtered_mm: step.range_filtered_mm,
             };
-            let adjust = out.legs.map(|l| l.adjust_m);
-            let force: [f64; 4] = std::array::from_fn(|i| adjust[i] - self.prev_adjust[i]);
-            self.prev_adjust = adjust;
             let state = ControllerState {
                 stamp,
-                stage: stage(out.stage),
-                touched: out.legs.map(|l| l.touched),
-                contact: out.legs.map(|l| l.contact),
-                leg_adjust_m: adjust,
-                force_output_m: force,
-                roll_output_m: out.attitude.roll * out.dt_s,
-                pitch_output_m: out.attitude.pitch * out.dt_s,
-                led: led(out.led),
+                stage: stage(step.stage),
+                touched: step.touched,
+                contact: step.contact,
+                leg_adjust_m: step.leg_adjust_m,
+                force_output_m: step.force_output_m,
+                roll_output_m: step.roll_output_m,
+                pitch_output_m: step.pitch_output_m,
+                led: led(step.led),
             };
             self.with(|r| {
                 r.write(&estimate)?;
                 r.write(&state)
             });
         }
-        let ticks = report.goals.map_or(self.last_goal_ticks, |g| *g.ticks());
-        self.last_goal_ticks = ticks;
         let goals = Goals {
             stamp,
-            ticks,
-            rad: ticks.map(ticks_to_angle),
+            ticks: c.goals,
+            rad: c.goals.map(ticks_to_angle),
         };
-        for i in 0..SERVO_COUNT {
-            if let Some(t) = report.readout.ticks(i) {
-                self.present[i] = t;
-            }
-        }
-        let p = self.present;
+        let p = c.present;
         let hip_foot: [f64; 4] = std::array::from_fn(|leg| {
             let l = Leg::from_index(leg).unwrap_or(Leg::LF);
             -self
@@ -415,79 +837,116 @@ impl Observer for DaemonRecorder {
         let present = Present {
             stamp,
             ticks: p,
-            read_mask: report.readout.read_mask(),
+            read_mask: c.read_mask,
             rad: p.map(ticks_to_angle),
             hip_foot_m: hip_foot,
         };
-        let link = health(&report.health, report.tick, Stamp::host(host));
+        let link = link_health(c);
         self.with(|r| {
             r.write(&goals)?;
             r.write(&present)?;
             r.write(&link)
         });
-        self.write_truth(stamp);
-        self.with(|r| r.maybe_flush(host).map(|_| ()));
+        if let Some((t, slip)) = &c.truth {
+            let truth = SimTruth {
+                // The plant's own time is the board time of a simulated run.
+                stamp: Stamp::new(host, (t.time_s * 1e6).round() as u64),
+                com_m: t.com_m,
+                vel_m_s: t.vel_m_s,
+                rpy_rad: t.rpy_rad,
+                feet_m: t.feet_m,
+                normal_force_n: t.normal_force_n,
+                slip_m_s: *slip,
+                body_contact: t.body_contact,
+                rope_tension_n: t.rope_tension_n,
+            };
+            self.with(|r| r.write(&truth));
+        }
     }
 
-    fn on_event(&mut self, host_time: Duration, board_time_us: Option<u64>, event: &DaemonEvent) {
+    /// Writes `/events` for one daemon event: its `Display` text, a kind of its own and the
+    /// leg, servo and alarm bits where they apply. When the last alarmed servo recovers, an
+    /// `alarm` record with bits 0 and no servo follows ("every alarm cleared", which `replay`
+    /// reads).
+    fn event(&mut self, e: &EventRecord) {
         use crate::controller::Event as C;
         let stamp = Stamp {
-            host_time_ns: self.host_ns(host_time),
-            board_time_us,
+            host_time_ns: e.host_ns,
+            board_time_us: e.board_time_us,
         };
-        let record = match event {
+        let mut record = Event::new(stamp, EventKind::Fault, e.event.to_string());
+        let mut alarms_cleared = false;
+        match e.event {
             DaemonEvent::Controller(C::Touchdown(leg)) => {
-                Event::touchdown(stamp, leg.index() as u8)
+                record.kind = EventKind::Touchdown;
+                record.leg = Some(leg.index() as u8);
             }
-            DaemonEvent::Controller(C::AllDown) => {
-                Event::new(stamp, EventKind::AllDown, "all legs down")
-            }
-            DaemonEvent::Controller(C::Locked) => Event::new(stamp, EventKind::Lock, "locked"),
-            DaemonEvent::Controller(C::Reset) => {
-                Event::new(stamp, EventKind::Reset, "reset (gear lifted)")
-            }
-            // The stage is on /controller/state every cycle.
-            DaemonEvent::Stage(_) => return,
-            DaemonEvent::TelemetrySilent { .. } => {
-                Event::new(stamp, EventKind::TelemetrySilent, event.to_string())
-            }
-            DaemonEvent::TelemetryBack => {
-                Event::new(stamp, EventKind::TelemetryBack, event.to_string())
-            }
+            DaemonEvent::Controller(C::AllDown) => record.kind = EventKind::AllDown,
+            DaemonEvent::Controller(C::Locked) => record.kind = EventKind::Lock,
+            DaemonEvent::Controller(C::Reset) => record.kind = EventKind::Reset,
+            DaemonEvent::Stage(_) => record.kind = EventKind::Stage,
+            DaemonEvent::TelemetrySilent { .. } => record.kind = EventKind::TelemetrySilent,
+            DaemonEvent::TelemetryBack => record.kind = EventKind::TelemetryBack,
             DaemonEvent::ServoFault {
                 id,
                 fault: ServoFault::Alarm { bits },
-            } => Event {
-                text: event.to_string(),
-                ..Event::alarm(stamp, *id, *bits)
-            },
-            DaemonEvent::ServoFault { id, .. } | DaemonEvent::ServoBack { id } => Event {
-                servo_id: Some(*id),
-                ..Event::new(stamp, EventKind::Fault, event.to_string())
-            },
-            DaemonEvent::HoldStarted { .. }
-            | DaemonEvent::Resumed { .. }
-            | DaemonEvent::Tipped { .. }
-            | DaemonEvent::LegSaturated { .. }
-            | DaemonEvent::Overrun { .. } => {
-                Event::new(stamp, EventKind::Fault, event.to_string())
+            } => {
+                record.kind = EventKind::Alarm;
+                record.servo_id = Some(id);
+                record.bits = Some(bits);
+                self.alarmed.insert(id);
             }
-        };
+            DaemonEvent::ServoFault { id, .. } => {
+                record.kind = EventKind::Fault;
+                record.servo_id = Some(id);
+                alarms_cleared = self.alarmed.remove(&id) && self.alarmed.is_empty();
+            }
+            DaemonEvent::ServoBack { id } => {
+                record.kind = EventKind::ServoBack;
+                record.servo_id = Some(id);
+                alarms_cleared = self.alarmed.remove(&id) && self.alarmed.is_empty();
+            }
+            DaemonEvent::HoldStarted { .. } => record.kind = EventKind::Hold,
+            DaemonEvent::Resumed { .. } => record.kind = EventKind::Resume,
+            DaemonEvent::Tipped { .. } => record.kind = EventKind::Tipped,
+            DaemonEvent::LegSaturated { leg } => {
+                record.kind = EventKind::LegSaturated;
+                record.leg = Some(leg.index() as u8);
+            }
+            DaemonEvent::Overrun { .. } => record.kind = EventKind::Overrun,
+        }
         self.with(|r| r.write(&record));
+        if alarms_cleared {
+            let cleared = Event {
+                bits: Some(0),
+                ..Event::new(stamp, EventKind::Alarm, "every servo alarm cleared")
+            };
+            self.with(|r| r.write(&cleared));
+        }
     }
 }
 
-impl LandObserver for DaemonRecorder {
-    fn bus_tap(&mut self) -> Option<BusTap> {
-        self.take_bus_tap()
-    }
-
-    fn on_startup(&mut self, report: &StartupReport) {
-        self.record_startup(report);
-    }
-
-    fn on_truth(&mut self, truth: &GroundTruth) {
-        self.set_truth(truth);
+fn link_health(c: &CycleRecord) -> LinkHealth {
+    let h = &c.health;
+    LinkHealth {
+        stamp: Stamp::host(c.host_ns),
+        telemetry_frames: h.telemetry.received,
+        telemetry_lost_frames: h.telemetry.lost_frames,
+        telemetry_bad_frames: h.telemetry.crc_failures,
+        telemetry_dropped_bytes: h.telemetry.dropped_bytes,
+        bus_requests: h.bus.sent,
+        bus_replies: h.bus.received,
+        bus_timeouts: h.bus.timeouts,
+        bus_bad_replies: h.bus.checksum_failures + h.bus.wrong_id,
+        bus_retries: h.bus.retries,
+        cycles: u64::from(c.tick),
+        cycle_overruns: u64::from(c.overruns),
+        recorder_dropped_records: c.dropped_records,
+        recorder_dropped_bus_packets: c.dropped_bus_packets,
+        board_rx_dropped_bytes: None,
+        board_rx_crc_failures: None,
+        board_tx_overruns: None,
+        board_bus_overruns: None,
     }
 }
 

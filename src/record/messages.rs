@@ -553,19 +553,35 @@ pub enum EventKind {
     Lock,
     /// The controller went back to its initial conditions.
     Reset,
-    /// A fault (text says which).
+    /// A servo fault other than an alarm: missed reads or out of its limits (`servo_id` set
+    /// where the daemon named the servo; text says which).
     Fault,
-    /// A servo reported error bits (`servo_id`, `bits` set).
+    /// A servo reported error bits (`servo_id`, `bits` set). With `bits` 0 and no `servo_id`:
+    /// every alarm has cleared.
     Alarm,
     /// Telemetry stopped arriving.
     TelemetrySilent,
     /// Telemetry resumed.
     TelemetryBack,
+    /// A faulted servo answers again, in its limits, without alarm (`servo_id` set).
+    ServoBack,
+    /// The legs began to hold at their last known positions.
+    Hold,
+    /// Every hold cause cleared: control resumed.
+    Resume,
+    /// The estimated attitude passed 45°: the legs hold.
+    Tipped,
+    /// A leg sat at its stroke limit while the body was not level (`leg` set).
+    LegSaturated,
+    /// Real-time cycles overran their period; the missed ticks were skipped.
+    Overrun,
+    /// The controller entered a new stage (text says which).
+    Stage,
 }
 
 impl EventKind {
     /// The JSON names of all kinds.
-    pub const NAMES: [&'static str; 8] = [
+    pub const NAMES: [&'static str; 15] = [
         "touchdown",
         "all_down",
         "lock",
@@ -574,6 +590,13 @@ impl EventKind {
         "alarm",
         "telemetry_silent",
         "telemetry_back",
+        "servo_back",
+        "hold",
+        "resume",
+        "tipped",
+        "leg_saturated",
+        "overrun",
+        "stage",
     ];
 }
 
@@ -588,9 +611,9 @@ pub struct Event {
     pub stamp: Stamp,
     /// What happened.
     pub kind: EventKind,
-    /// The leg concerned (touchdown), index 0..3.
+    /// The leg concerned (touchdown, leg_saturated), index 0..3.
     pub leg: Option<u8>,
-    /// The servo concerned (alarm).
+    /// The servo concerned (alarm, fault, servo_back).
     pub servo_id: Option<u8>,
     /// Servo error bits (alarm).
     pub bits: Option<u8>,
@@ -641,9 +664,15 @@ impl Event {
                 ("kind", one_of(&EventKind::NAMES, "Event kind")),
                 (
                     "leg",
-                    nullable(uint(3, "Leg index 0 LF, 1 RF, 2 LB, 3 RB (touchdown)")),
+                    nullable(uint(
+                        3,
+                        "Leg index 0 LF, 1 RF, 2 LB, 3 RB (touchdown, leg_saturated)",
+                    )),
                 ),
-                ("servo_id", nullable(uint(253, "Servo ID (alarm)"))),
+                (
+                    "servo_id",
+                    nullable(uint(253, "Servo ID (alarm, fault, servo_back)")),
+                ),
                 ("bits", nullable(uint(255, "Servo error bits (alarm)"))),
                 ("text", string("Human-readable description")),
             ],
@@ -678,8 +707,15 @@ pub struct LinkHealth {
     pub bus_retries: u64,
     /// Control cycles run.
     pub cycles: u64,
-    /// Control cycles that overran their period.
+    /// Real-time ticks skipped because a cycle overran its period.
     pub cycle_overruns: u64,
+    /// Records (cycles, events) the recorder dropped so far because its writer fell behind;
+    /// the final count is in the `recorder` metadata. 0 in files from before the field existed.
+    #[serde(default)]
+    pub recorder_dropped_records: u64,
+    /// Bus packets the recorder dropped so far because its writer fell behind (likewise).
+    #[serde(default)]
+    pub recorder_dropped_bus_packets: u64,
     /// Board-reported bytes dropped from the host link (last board status).
     pub board_rx_dropped_bytes: Option<u32>,
     /// Board-reported host frames with a bad CRC (last board status).
@@ -714,7 +750,18 @@ impl LinkHealth {
                 ("bus_bad_replies", count("Replies rejected")),
                 ("bus_retries", count("Requests retried")),
                 ("cycles", count("Control cycles run")),
-                ("cycle_overruns", count("Control cycles over their period")),
+                (
+                    "cycle_overruns",
+                    count("Real-time ticks skipped because a cycle overran its period"),
+                ),
+                (
+                    "recorder_dropped_records",
+                    count("Cycle and event records the recorder dropped so far (writer behind)"),
+                ),
+                (
+                    "recorder_dropped_bus_packets",
+                    count("Bus packets the recorder dropped so far (writer behind)"),
+                ),
                 (
                     "board_rx_dropped_bytes",
                     board("Board: bytes dropped from the host link"),

@@ -18,21 +18,24 @@
 //! | `/goals` | [`Goals`] | goal positions: ticks ×8 and rad ×8 (servo ID order) |
 //! | `/present` | [`Present`] | present positions: ticks ×8, read mask, rad ×8, hip-foot heights ×4 from the encoders |
 //! | `/bus` | [`BusPacket`] | every Dynamixel packet in both directions: dir, hex bytes, ID, checksum, summary |
-//! | `/events` | [`Event`] | touchdown(leg), all_down, lock, reset, fault, alarm(id, bits), telemetry_silent, telemetry_back |
-//! | `/health` | [`LinkHealth`] | cumulative link health counters (telemetry, bus, cycles, board status) |
+//! | `/events` | [`Event`] | touchdown(leg), all_down, lock, reset, stage, fault(id), alarm(id, bits), servo_back(id), hold, resume, tipped, leg_saturated(leg), overrun, telemetry_silent, telemetry_back |
+//! | `/health` | [`LinkHealth`] | cumulative link health counters (telemetry, bus, cycles, overruns, recorder drops, board status) |
 //! | `/sim/truth` | [`SimTruth`] | simulator only: CoM, velocity, rpy, feet, normal forces, slip, body contact, rope tension |
 //!
 //! Metadata records: `test` ([`TestInfo`]: test_name, operator_note, scenario, controller, gains,
 //! software_version, plus extra keys such as `fsr_threshold`/`fsr_setpoint`), `config` (key
-//! `toml`: the whole daemon configuration) and `eeprom` (one key per servo, written with
-//! [`Recorder::write_metadata`] once the servos have been read).
+//! `toml`: the whole daemon configuration), `eeprom` (one key per servo, written with
+//! [`Recorder::write_metadata`] once the servos have been read) and, from the daemon recorder,
+//! `recorder` ([`METADATA_RECORDER`]: what it had to drop).
 //!
 //! # Crash safety
 //!
 //! The [`Recorder`] closes its chunk every 500 ms of log time (caller's clock) and
 //! `fdatasync`s, so a SIGKILL or power loss loses at most the last half second; SIGINT/SIGTERM
-//! handlers call [`Recorder::finish`]. [`run_recover`] rewrites an unfinished file into a
-//! complete one.
+//! handlers call [`Recorder::finish`]. The [`DaemonRecorder`] runs a [`Recorder`] on a writer
+//! thread of its own, flushing every 500 ms of wall time, so the control task does no file
+//! I/O (see [`daemon_recorder`]). [`run_recover`] rewrites an unfinished file into a complete
+//! one.
 //!
 //! # Commands
 //!
@@ -55,7 +58,7 @@ pub mod replay;
 pub mod schema;
 
 pub use daemon_recorder::{
-    land_test_info, record_landing, run_test_info, DaemonRecorder, RecordLandError,
+    land_test_info, record_landing, run_test_info, DaemonRecorder, RecordLandError, Truth,
 };
 pub use error::RecordError;
 pub use export::{run_export, run_export_to, ExportArgs};
@@ -67,8 +70,9 @@ pub use messages::{
 };
 pub use plot::{run_plot, run_plot_to, PlotArgs};
 pub use recorder::{
-    host_time_ns_now, software_version, ChunkCompression, RecordSummary, Recorder, RecorderOptions,
-    TestInfo, MESSAGE_ENCODING, METADATA_CONFIG, METADATA_EEPROM, METADATA_TEST, SCHEMA_ENCODING,
+    host_time_ns_now, software_version, ChunkCompression, DropCounts, QueueFull, RecordSummary,
+    Recorder, RecorderOptions, TestInfo, MESSAGE_ENCODING, METADATA_CONFIG, METADATA_EEPROM,
+    METADATA_RECORDER, METADATA_TEST, SCHEMA_ENCODING,
 };
 pub use recover::{run_recover, run_recover_to, RecoverArgs, RecoverReport};
 pub use replay::{

@@ -4,7 +4,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use mcap::records::{MessageHeader, Metadata};
 
@@ -24,6 +24,10 @@ pub const METADATA_TEST: &str = "test";
 pub const METADATA_CONFIG: &str = "config";
 /// Name of the metadata record holding the servo EEPROM snapshot (one key per servo).
 pub const METADATA_EEPROM: &str = "eeprom";
+/// Name of the metadata record a [`DaemonRecorder`](super::DaemonRecorder) writes when it
+/// finishes: what it had to drop (keys `dropped_cycles`, `dropped_events`,
+/// `dropped_bus_packets`, `truncated_bus_packets`) and its queue sizes.
+pub const METADATA_RECORDER: &str = "recorder";
 
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -37,11 +41,29 @@ pub enum ChunkCompression {
     Lz4,
 }
 
-/// How the recorder bounds what a crash can lose.
+/// What a [`DaemonRecorder`](super::DaemonRecorder) does with a record when its queue to the
+/// writer thread is full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QueueFull {
+    /// [`Drop`](Self::Drop) in real time, [`Wait`](Self::Wait) in lockstep (no simulated time
+    /// passes while a lockstep cycle waits, so the recording stays complete for `replay`).
+    #[default]
+    ByPacing,
+    /// Drop the record (or bus packet) and count it: the control task never waits.
+    Drop,
+    /// Wait for the writer, polling, at most two seconds per record or packet; then drop and
+    /// count it.
+    Wait,
+}
+
+/// How the recorder bounds what a crash can lose, and how the daemon recorder queues.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RecorderOptions {
-    /// Close the open chunk (and write it to the file) once this much log time has passed since
-    /// the last flush. A SIGKILL loses at most this much data plus the messages of one call.
+    /// Close the open chunk (and write it to the file) once this much time has passed since the
+    /// last flush: log time for a [`Recorder`], wall time on a
+    /// [`DaemonRecorder`](super::DaemonRecorder)'s writer thread. A SIGKILL loses at most this
+    /// much data plus the messages of one call (plus, for the daemon recorder, what its queue
+    /// still held).
     pub flush_interval_ns: u64,
     /// Also close a chunk once it holds this many uncompressed bytes (bounds memory for bursty
     /// channels such as `/bus`).
@@ -52,6 +74,21 @@ pub struct RecorderOptions {
     pub sync_on_flush: bool,
     /// Chunk compression.
     pub compression: ChunkCompression,
+    /// Daemon recorder only: records (cycles and events) its queue to the writer thread holds,
+    /// allocated up front. 1024 is about a second of cycles at the highest control rate
+    /// (1 kHz), about 50 s at the default 20 Hz.
+    pub queue_capacity: usize,
+    /// Daemon recorder only: bus packets its tap's ring holds ([`BUS_SLOT_BYTES`] each,
+    /// allocated up front).
+    ///
+    /// [`BUS_SLOT_BYTES`]: crate::bus::BUS_SLOT_BYTES
+    pub bus_capacity: usize,
+    /// Daemon recorder only: what a record or bus packet meets when the writer is behind.
+    pub queue_full: QueueFull,
+    /// Test aid, daemon recorder only: the writer thread sleeps this long once, before it takes
+    /// its first record, to show that a stalled writer costs the control task nothing. `None`
+    /// (the default) everywhere else.
+    pub writer_stall: Option<Duration>,
 }
 
 impl Default for RecorderOptions {
@@ -61,6 +98,10 @@ impl Default for RecorderOptions {
             max_chunk_bytes: 256 * 1024,
             sync_on_flush: true,
             compression: ChunkCompression::Zstd,
+            queue_capacity: 1024,
+            bus_capacity: 4096,
+            queue_full: QueueFull::ByPacing,
+            writer_stall: None,
         }
     }
 }
@@ -128,6 +169,31 @@ pub fn host_time_ns_now() -> u64 {
         .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
+/// What a [`DaemonRecorder`](super::DaemonRecorder) left out because its writer fell behind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DropCounts {
+    /// Cycle records dropped (queue full).
+    pub cycles: u64,
+    /// Event records dropped (queue full).
+    pub events: u64,
+    /// Bus packets dropped (ring full).
+    pub bus_packets: u64,
+    /// Bus packets longer than a ring slot, recorded cut (not dropped).
+    pub bus_truncated: u64,
+}
+
+impl DropCounts {
+    /// Cycle and event records dropped.
+    pub fn records(&self) -> u64 {
+        self.cycles.saturating_add(self.events)
+    }
+
+    /// True when nothing was dropped or cut.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
 /// What [`Recorder::finish`] reports.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct RecordSummary {
@@ -139,6 +205,8 @@ pub struct RecordSummary {
     pub flushes: u64,
     /// First and last log time, ns.
     pub time_range_ns: Option<(u64, u64)>,
+    /// What a daemon recorder dropped (always empty from a plain [`Recorder`]).
+    pub dropped: DropCounts,
 }
 
 struct ChannelState {
@@ -324,6 +392,13 @@ impl Recorder {
         Ok(true)
     }
 
+    /// Flushes now and counts it as a timed flush (for a writer that keeps its own schedule).
+    pub(crate) fn flush_timed(&mut self) -> Result<(), RecordError> {
+        self.flush()?;
+        self.flushes += 1;
+        Ok(())
+    }
+
     /// Closes the open chunk, writes it to the file and (per options) syncs the file.
     pub fn flush(&mut self) -> Result<(), RecordError> {
         self.writer
@@ -362,6 +437,7 @@ impl Recorder {
             messages,
             flushes,
             time_range_ns,
+            dropped: DropCounts::default(),
         })
     }
 }

@@ -2,16 +2,28 @@
 //! controller.
 //!
 //! * `--against sim`: the recorded `/goals` stream is played to the simulated prototype (a
-//!   [`VirtualBoard`] on ptys, in lockstep) at its recorded board times: for each recorded
-//!   cycle the simulator is advanced to that time (a heartbeat, waiting for its sensor frame),
+//!   [`VirtualBoard`] on ptys, in lockstep) at its recorded times (a lockstep recording's
+//!   virtual host time is the simulator's clock; any other recording's board time is mapped
+//!   onto the simulator's first period): the start-up holds the legs where they are as the
+//!   daemon's does, then for each recorded cycle the simulator is advanced to that time (a
+//!   heartbeat, waiting at most [`LOCKSTEP_FRAME_WAIT`] for its sensor frame),
 //!   any Moving Speed change recorded on `/bus` in that cycle is written, the goals go out as
-//!   one SYNC_WRITE, and the Present Positions are read back through the wire, as the daemon
-//!   did. The report gives, per joint, the max and mean |recorded - simulated| present ticks.
-//! * `--controller`: the recorded `/telemetry/raw` and `/present` are fed to a fresh
-//!   [`Controller`] built from the recorded configuration, in virtual time (the recorded cycle
-//!   times); its clamped goals are compared with the recorded `/goals`, and the first cycle that
-//!   differs is reported. Cycles where the daemon held the legs (telemetry silent, servo alarm)
-//!   are not compared: their goals were not the controller's.
+//!   one SYNC_WRITE of [`ClampedGoals`](crate::safety::ClampedGoals) (the configured
+//!   [`JointLimits::clamp`](crate::safety::JointLimits::clamp)), and the Present Positions are
+//!   read back through the wire, as the daemon did. It decides nothing itself: holds are in the
+//!   recorded goals. The report gives, per joint, the max and mean |recorded - simulated|
+//!   present ticks.
+//! * `--controller`: the recording is fed to a fresh [`CycleCore`] (the daemon's one copy of
+//!   the cycle policy) built from the recorded configuration, in virtual time (the recorded
+//!   cycle times): each cycle's sensor sample goes to [`CycleCore::handle_sample`], what each
+//!   servo answered (`/present` and its read mask, the alarm bits and unanswered reads from
+//!   `/bus`) to [`CycleCore::handle_reads`]. The planned goals, holds included, are compared
+//!   with the recorded `/goals`, and the first cycle that differs is reported.
+//!
+//! `/bus` packets are decoded with the protocol crate's decoders and the AX-18A control table
+//! ([`reg`]). A packet belongs to the last cycle that started at or before it; packets stamped
+//! before the first cycle are start-up traffic (older recorders also stamped the lockstep
+//! shutdown at the origin) and belong to no cycle.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -22,35 +34,34 @@ use std::time::Duration;
 use landing_gear_hil::board::{Arrangement, VirtualBoard};
 use landing_gear_hil::scenario::Scenario;
 use landing_gear_hil::serve::{self, Clock, PtyLinks, ServeConfig};
-use landing_gear_protocol::dxl::SyncWriteEntry;
-use landing_gear_protocol::telemetry::{BoardFlags, RangeStatus, SensorFrame};
+use landing_gear_protocol::ax18::reg;
+use landing_gear_protocol::dxl::{
+    ErrorBits, Instruction, InstructionDecoder, StatusDecoder, SyncWriteEntry, MAX_PACKET_LEN,
+};
+use landing_gear_protocol::telemetry::{BoardFlags, LedMode, RangeStatus, SensorFrame};
 use serde::Serialize;
 
-use super::daemon_recorder::{META_HOST_ORIGIN_NS, META_SCENARIO_NAME, META_SEED};
+use super::daemon_recorder::{META_HOST_ORIGIN_NS, META_PACING, META_SCENARIO_NAME, META_SEED};
 use super::messages::{
-    BusDir, BusPacket, Event, EventKind, Goals, Present, RecordMessage, SimTruth, Stamp,
-    TelemetryRaw,
+    BusDir, BusPacket, Event, Goals, Present, RecordMessage, SimTruth, Stamp, TelemetryRaw,
 };
 use super::reader::{Catalog, Item, RecordScan};
 use super::recorder::{Recorder, RecorderOptions, TestInfo, METADATA_CONFIG, METADATA_TEST};
 use super::RecordError;
 use crate::bus::{BusError, DxlMaster, MasterConfig};
 use crate::config::{ConfigError, DaemonConfig, SERVO_COUNT};
-use crate::controller::{ticks_to_angle, Controller, ControllerError, Measurements};
+use crate::controller::ticks_to_angle;
+use crate::cycle::{CycleCore, CycleError, FaultCounts, ServoRead};
+use crate::daemon::LOCKSTEP_FRAME_WAIT;
 use crate::health::LinkHealth;
-use crate::safety::SafetyError;
-use crate::telemetry_client::{TelemetryClient, TelemetryClientError};
+use crate::telemetry_client::{SensorSample, TelemetryClient, TelemetryClientError};
 use crate::transport::{open_serial, TransportError};
 
-/// Moving Speed (AX-18A control table, 2 bytes).
-const MOVING_SPEED: u8 = 32;
-/// Torque Enable (1 byte).
-const TORQUE_ENABLE: u8 = 24;
-/// SYNC_WRITE instruction code.
-const SYNC_WRITE: u8 = 0x83;
-/// How long the simulator may take to answer a heartbeat with its frame (wall clock; no
-/// simulated time depends on it).
-const FRAME_WAIT: Duration = Duration::from_secs(5);
+/// Reply-timeout padding against the lockstep simulator, as the daemon's: no simulated time
+/// passes while the replay waits, so this only bounds what a reply lost on the wire costs.
+const LOCKSTEP_TIMEOUT_PADDING: Duration = Duration::from_millis(40);
+/// How the recorder marks stale bus input the master threw away (not a reply it took).
+const DISCARDED_PREFIX: &str = "discarded";
 
 /// Errors of `replay`.
 #[derive(Debug, thiserror::Error)]
@@ -72,12 +83,9 @@ pub enum ReplayError {
     /// The recorded configuration is invalid.
     #[error(transparent)]
     Config(#[from] ConfigError),
-    /// The recorded controller configuration is invalid.
-    #[error("controller: {0}")]
-    Controller(#[from] ControllerError),
-    /// The recorded joint limits are invalid.
-    #[error("joint limits: {0}")]
-    Limits(#[from] SafetyError),
+    /// The cycle core could not be built from the recorded configuration.
+    #[error(transparent)]
+    Core(#[from] CycleError),
     /// The scenario could not be loaded.
     #[error(transparent)]
     Scenario(#[from] landing_gear_hil::scenario::ScenarioError),
@@ -93,9 +101,6 @@ pub enum ReplayError {
     /// The simulated telemetry link failed.
     #[error("telemetry: {0}")]
     Telemetry(#[from] TelemetryClientError),
-    /// The simulator did not answer a heartbeat with its sensor frame in time.
-    #[error("the simulator sent no frame for {0} µs within 5 s")]
-    Timeout(u64),
     /// Writing the report failed.
     #[error("writing the report: {0}")]
     Output(#[source] std::io::Error),
@@ -147,8 +152,48 @@ pub struct RecordedCycle {
     pub goals: Option<Goals>,
     /// The present positions read.
     pub present: Option<Present>,
-    /// Moving Speed SYNC_WRITEs of the cycle: (servo ID, speed) per entry.
+    /// Moving Speed SYNC_WRITEs of the cycle (from `/bus`): (servo ID, speed) per entry.
     pub speed_writes: Vec<Vec<(u8, u16)>>,
+    /// Servo IDs sent a Present Position READ in the cycle (from `/bus`), retries included.
+    pub position_reads: Vec<u8>,
+    /// Alarm bits of each Present Position reply in the cycle (from `/bus`): (servo ID, bits),
+    /// in wire order.
+    pub reply_alarms: Vec<(u8, ErrorBits)>,
+}
+
+impl RecordedCycle {
+    /// What each servo answered in this cycle, in servo index order, as the daemon handed it to
+    /// its core: `Position` where the read mask says it answered (with the alarm bits of its
+    /// last reply), `Missed` where a READ went out but no answer was taken, `NotAttempted`
+    /// otherwise. Without `/bus` (`bus_recorded` false) an unanswered servo counts as not asked.
+    pub fn servo_reads(
+        &self,
+        ids: &[u8; SERVO_COUNT],
+        bus_recorded: bool,
+    ) -> [ServoRead; SERVO_COUNT] {
+        let Some(present) = &self.present else {
+            return [ServoRead::NotAttempted; SERVO_COUNT];
+        };
+        std::array::from_fn(|i| {
+            let id = ids[i];
+            if present.read_mask & (1 << i) != 0 {
+                let alarms = self
+                    .reply_alarms
+                    .iter()
+                    .rev()
+                    .find(|(r, _)| *r == id)
+                    .map_or(ErrorBits::NONE, |(_, bits)| *bits);
+                ServoRead::Position {
+                    ticks: present.ticks[i],
+                    alarms,
+                }
+            } else if bus_recorded && self.position_reads.contains(&id) {
+                ServoRead::Missed
+            } else {
+                ServoRead::NotAttempted
+            }
+        })
+    }
 }
 
 /// A recording loaded for replay.
@@ -164,6 +209,8 @@ pub struct Recording {
     pub cycles: Vec<RecordedCycle>,
     /// Events in file order.
     pub events: Vec<Event>,
+    /// Whether the file has `/bus` traffic (unanswered reads and alarm bits come from it).
+    pub bus_recorded: bool,
 }
 
 fn decode<M: serde::de::DeserializeOwned + RecordMessage>(
@@ -177,24 +224,81 @@ fn decode<M: serde::de::DeserializeOwned + RecordMessage>(
     })
 }
 
-/// The entries of a Moving Speed SYNC_WRITE packet, `None` for any other packet.
-fn moving_speed_entries(bytes: &[u8]) -> Option<Vec<(u8, u16)>> {
-    // FF FF FE LEN 83 ADDR DATA_LEN (ID LO HI)* CHK
-    match bytes {
-        [0xFF, 0xFF, _, _, SYNC_WRITE, MOVING_SPEED, 2, rest @ ..] if !rest.is_empty() => Some(
-            rest[..rest.len() - 1]
-                .chunks_exact(3)
-                .map(|c| (c[0], u16::from_le_bytes([c[1], c[2]])))
-                .collect(),
-        ),
-        _ => None,
-    }
+/// The bytes of a `/bus` record's `hex` field; `None` if any pair is not hex.
+fn hex_bytes(hex: &str) -> Option<Vec<u8>> {
+    hex.split_whitespace()
+        .map(|b| u8::from_str_radix(b, 16).ok())
+        .collect()
 }
 
-fn parse_hex(hex: &str) -> Vec<u8> {
-    hex.split_whitespace()
-        .filter_map(|b| u8::from_str_radix(b, 16).ok())
-        .collect()
+/// What one `/bus` packet tells a replay.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum BusFact {
+    /// A Moving Speed SYNC_WRITE: (servo ID, speed) per entry.
+    SpeedWrite(Vec<(u8, u16)>),
+    /// A Present Position READ sent to this servo ID.
+    PositionRead(u8),
+    /// A reply carrying Present Position data, with its alarm bits.
+    PositionReply(u8, ErrorBits),
+}
+
+/// Decodes `/bus` records with the protocol crate's decoders.
+struct BusDecoders {
+    tx: InstructionDecoder,
+    rx: StatusDecoder,
+}
+
+impl BusDecoders {
+    fn new() -> Self {
+        // A record holds one packet: room for two is all a decoder needs.
+        Self {
+            tx: InstructionDecoder::with_capacity(2 * MAX_PACKET_LEN),
+            rx: StatusDecoder::with_capacity(2 * MAX_PACKET_LEN),
+        }
+    }
+
+    fn fact(&mut self, packet: &BusPacket) -> Option<BusFact> {
+        let bytes = hex_bytes(&packet.hex)?;
+        let position = &reg::PRESENT_POSITION;
+        match packet.dir {
+            BusDir::Tx => {
+                self.tx.reset();
+                self.tx.handle_bytes(&bytes);
+                let p = self.tx.poll()?.ok()?;
+                match p.instruction {
+                    Instruction::SyncWrite {
+                        address, data_len, ..
+                    } if address == reg::MOVING_SPEED.address
+                        && data_len == reg::MOVING_SPEED.width =>
+                    {
+                        let entries = p
+                            .sync_write_blocks()
+                            .filter_map(|e| match *e.data {
+                                [lo, hi] => Some((e.id, u16::from_le_bytes([lo, hi]))),
+                                _ => None,
+                            })
+                            .collect();
+                        Some(BusFact::SpeedWrite(entries))
+                    }
+                    Instruction::Read { address, length }
+                        if address == position.address && length == position.width =>
+                    {
+                        Some(BusFact::PositionRead(p.id))
+                    }
+                    _ => None,
+                }
+            }
+            // Stale bytes thrown away before a request were no answer the daemon took.
+            BusDir::Rx if packet.summary.starts_with(DISCARDED_PREFIX) => None,
+            BusDir::Rx => {
+                self.rx.reset();
+                self.rx.handle_bytes(&bytes);
+                let s = self.rx.poll()?;
+                (s.params.len() == usize::from(position.width))
+                    .then(|| BusFact::PositionReply(s.id, s.error.alarms()))
+            }
+        }
+    }
 }
 
 impl Recording {
@@ -206,8 +310,9 @@ impl Recording {
         };
         let mut catalog = Catalog::default();
         let mut by_time: BTreeMap<u64, RecordedCycle> = BTreeMap::new();
-        // Speed writes with their host time, assigned to cycles once all are known.
-        let mut speeds: Vec<(u64, Vec<(u8, u16)>)> = Vec::new();
+        // Bus facts with their host time, assigned to cycles once all cycles are known.
+        let mut facts: Vec<(u64, BusFact)> = Vec::new();
+        let mut decoders = BusDecoders::new();
         for item in RecordScan::open(path)? {
             let item = item?;
             catalog.note(&item);
@@ -248,10 +353,9 @@ impl Recording {
                         }
                         BusPacket::TOPIC => {
                             let v: BusPacket = decode(path, &m.data)?;
-                            if v.dir == BusDir::Tx {
-                                if let Some(e) = moving_speed_entries(&parse_hex(&v.hex)) {
-                                    speeds.push((m.log_time, e));
-                                }
+                            rec.bus_recorded = true;
+                            if let Some(f) = decoders.fact(&v) {
+                                facts.push((m.log_time, f));
                             }
                         }
                         Event::TOPIC => rec.events.push(decode(path, &m.data)?),
@@ -265,15 +369,17 @@ impl Recording {
             .into_values()
             .filter(|c| c.goals.is_some())
             .collect();
-        // A speed write belongs to the last cycle that started at or before it (the daemon
-        // writes it before that cycle's goals); start-up writes go to the first cycle.
-        for (t, entries) in speeds {
-            let i = rec
-                .cycles
-                .partition_point(|c| c.host_time_ns <= t)
-                .saturating_sub(1);
-            if let Some(c) = rec.cycles.get_mut(i) {
-                c.speed_writes.push(entries);
+        // Packets before the first cycle are start-up traffic (the replay does its own start-up)
+        // or an older recorder's lockstep shutdown: they belong to no cycle.
+        for (t, fact) in facts {
+            let i = rec.cycles.partition_point(|c| c.host_time_ns <= t);
+            let Some(c) = i.checked_sub(1).and_then(|i| rec.cycles.get_mut(i)) else {
+                continue;
+            };
+            match fact {
+                BusFact::SpeedWrite(e) => c.speed_writes.push(e),
+                BusFact::PositionRead(id) => c.position_reads.push(id),
+                BusFact::PositionReply(id, bits) => c.reply_alarms.push((id, bits)),
             }
         }
         Ok(rec)
@@ -290,6 +396,19 @@ impl Recording {
             })?;
         let name = format!("{} (config metadata)", self.path.display());
         Ok(DaemonConfig::from_toml_str(toml, name)?)
+    }
+
+    /// Per servo (index order), its first recorded Present Position that was read: what the
+    /// daemon's start-up read before torque-on, as near as the recording says. (An unread
+    /// servo's `/present` ticks repeat the previous reading, 0 before any.)
+    pub fn startup_positions(&self) -> [Option<u16>; SERVO_COUNT] {
+        std::array::from_fn(|i| {
+            self.cycles
+                .iter()
+                .filter_map(|c| c.present.as_ref())
+                .find(|p| p.read_mask & (1 << i) != 0)
+                .map(|p| p.ticks[i])
+        })
     }
 
     fn host_origin_ns(&self) -> u64 {
@@ -320,6 +439,9 @@ pub struct SimReplayReport {
     pub scenario: String,
     /// Cycles replayed.
     pub cycles: u64,
+    /// Cycles whose sensor frame did not arrive within [`LOCKSTEP_FRAME_WAIT`] (the simulator
+    /// still advanced; only the frame was lost).
+    pub lost_frames: u64,
     /// Per joint, servo ID order 1..8.
     pub joints: Vec<JointDiff>,
 }
@@ -333,8 +455,8 @@ impl SimReplayReport {
     /// Human-readable table.
     pub fn to_text(&self) -> String {
         let mut s = format!(
-            "replayed {} cycles against the simulator (scenario {})\n  joint  id  compared  max |Δ| ticks  mean |Δ| ticks\n",
-            self.cycles, self.scenario
+            "replayed {} cycles against the simulator (scenario {}, {} frames lost)\n  joint  id  compared  max |Δ| ticks  mean |Δ| ticks\n",
+            self.cycles, self.scenario, self.lost_frames
         );
         let names = [
             "LF hip", "LF knee", "RF hip", "RF knee", "LB hip", "LB knee", "RB hip", "RB knee",
@@ -362,6 +484,8 @@ pub struct GoalDifference {
     pub recorded: [u16; 8],
     /// Replayed goals, ticks.
     pub replayed: [u16; 8],
+    /// Whether the replayed goals were a hold.
+    pub holding: bool,
 }
 
 /// The result of `replay --controller`.
@@ -369,30 +493,42 @@ pub struct GoalDifference {
 pub struct ControllerReplayReport {
     /// Cycles in the recording.
     pub cycles: u64,
-    /// Cycles compared (controller stepped, goals not a hold).
+    /// Cycles whose goals were compared: every recorded cycle, holds included (the replayed
+    /// core decides those too).
     pub compared: u64,
+    /// Cycles in which the replayed core held the legs.
+    pub held: u64,
     /// Compared cycles whose goals differ.
     pub differing: u64,
     /// The first difference.
     pub first_difference: Option<GoalDifference>,
+    /// The replayed core's fault counts (servo faults, telemetry silences, holds).
+    pub faults: FaultCounts,
 }
 
 impl ControllerReplayReport {
     /// Human-readable summary.
     pub fn to_text(&self) -> String {
         let mut s = format!(
-            "controller replay: {} cycles, {} compared, {} with different goals\n",
-            self.cycles, self.compared, self.differing
+            "controller replay: {} cycles, {} compared, {} with different goals\n  replayed faults: {} servo, {} telemetry silences, {} holds ({} cycles held)\n",
+            self.cycles,
+            self.compared,
+            self.differing,
+            self.faults.servo_faults,
+            self.faults.telemetry_silences,
+            self.faults.holds,
+            self.held
         );
         match &self.first_difference {
             None => s.push_str("  no differences: today's controller commands what was recorded\n"),
             Some(d) => s.push_str(&format!(
-                "  first difference at cycle {} (t = {:.3} s, board {} µs)\n    recorded {:?}\n    replayed {:?}\n",
+                "  first difference at cycle {} (t = {:.3} s, board {} µs)\n    recorded {:?}\n    replayed {:?}{}\n",
                 d.cycle,
                 d.host_time_s,
                 d.board_time_us.map_or_else(|| "-".to_owned(), |t| t.to_string()),
                 d.recorded,
-                d.replayed
+                d.replayed,
+                if d.holding { " (a hold)" } else { "" }
             )),
         }
         s
@@ -413,85 +549,75 @@ fn frame_of(t: &TelemetryRaw, board_time_us: u64) -> SensorFrame {
     }
 }
 
-/// Replays `rec`'s telemetry through a controller built from `config` (the recorded one unless
-/// the caller substitutes another, e.g. to test a change).
+/// The sensor sample the daemon's core got in a recorded cycle.
+fn sample_of(raw: &TelemetryRaw) -> SensorSample {
+    let time_us = raw.stamp.board_time_us.unwrap_or(0);
+    SensorSample {
+        frame: frame_of(raw, time_us),
+        time_us,
+        // Not recorded; the core does not use it.
+        lost_before: 0,
+    }
+}
+
+/// Replays `rec` through a [`CycleCore`] built from `config` (the recorded one unless the
+/// caller substitutes another, e.g. to test a change) and compares its goals with the recorded
+/// ones, cycle by cycle, holds included.
 pub fn replay_controller(
     rec: &Recording,
     config: &DaemonConfig,
 ) -> Result<ControllerReplayReport, ReplayError> {
-    let mut controller = Controller::new(&config.controller, &config.kinematics)?;
-    let limits = config.servos.joint_limits()?;
+    let mut core = CycleCore::new(config)?;
+    // The daemon's start-up: positions read before torque-on, Moving Speed and LED set.
+    core.handle_startup_positions(&rec.startup_positions());
+    core.note_applied(
+        Some(config.controller.speed_positioning),
+        Some(LedMode::Off),
+    );
+    let ids = config.servos.ids;
     let origin = rec.host_origin_ns();
-    let mut present: [Option<u16>; SERVO_COUNT] = [None; SERVO_COUNT];
+    // The recorder repeats the last goals written in a cycle that writes none (zeros before).
+    let mut written = [0u16; SERVO_COUNT];
     let mut report = ControllerReplayReport {
         cycles: rec.cycles.len() as u64,
         ..ControllerReplayReport::default()
     };
-    let mut silent = false;
-    let mut alarmed = false;
-    let mut events = rec.events.iter().peekable();
     for (index, cycle) in rec.cycles.iter().enumerate() {
+        let Some(goals) = &cycle.goals else { continue };
         let t = cycle.host_time_ns;
-        // Alarms raised in earlier cycles hold this one; silence is decided before the step.
-        while let Some(e) = events.next_if(|e| e.stamp.host_time_ns < t) {
-            apply_event(e, &mut silent, &mut alarmed);
+        let now = Duration::from_nanos(t.saturating_sub(origin));
+        let sample = cycle.telemetry.as_ref().map(sample_of);
+        let plan = core.handle_sample(now, sample.as_ref());
+        if let Some(g) = &plan.goals {
+            written = *g.ticks();
         }
-        for e in rec.events.iter().filter(|e| e.stamp.host_time_ns == t) {
-            match e.kind {
-                EventKind::TelemetrySilent => silent = true,
-                EventKind::TelemetryBack => silent = false,
-                _ => {}
-            }
+        core.handle_reads(now, &cycle.servo_reads(&ids, rec.bus_recorded));
+        // The events are in the recording already; drain them so none is dropped.
+        while core.poll_event().is_some() {}
+        report.compared += 1;
+        if plan.holding {
+            report.held += 1;
         }
-        if let (Some(raw), Some(goals)) = (&cycle.telemetry, &cycle.goals) {
-            let board = raw.stamp.board_time_us.unwrap_or(0);
-            let frame = frame_of(raw, board);
-            let m = Measurements {
-                now: Duration::from_nanos(t.saturating_sub(origin)),
-                board_time_us: board,
-                accel: raw.accel,
-                gyro: raw.gyro,
-                fsr: raw.fsr,
-                range_mm: frame.fresh_range_mm(),
-                present_ticks: present,
-            };
-            let out = controller.step(&m);
-            let replayed = *limits.clamp(&out.goals_ticks).ticks();
-            if !silent && !alarmed {
-                report.compared += 1;
-                if replayed != goals.ticks {
-                    report.differing += 1;
-                    if report.first_difference.is_none() {
-                        report.first_difference = Some(GoalDifference {
-                            cycle: index,
-                            host_time_s: t.saturating_sub(origin) as f64 * 1e-9,
-                            board_time_us: raw.stamp.board_time_us,
-                            recorded: goals.ticks,
-                            replayed,
-                        });
-                    }
-                }
-            }
-        }
-        if let Some(p) = &cycle.present {
-            for (i, slot) in present.iter_mut().enumerate() {
-                if p.read_mask & (1 << i) != 0 {
-                    *slot = Some(p.ticks[i]);
-                }
+        if written != goals.ticks {
+            report.differing += 1;
+            if report.first_difference.is_none() {
+                report.first_difference = Some(GoalDifference {
+                    cycle: index,
+                    host_time_s: t.saturating_sub(origin) as f64 * 1e-9,
+                    board_time_us: cycle
+                        .telemetry
+                        .as_ref()
+                        .and_then(|r| r.stamp.board_time_us)
+                        .or(goals.stamp.board_time_us),
+                    recorded: goals.ticks,
+                    replayed: written,
+                    holding: plan.holding,
+                });
             }
         }
     }
+    report.faults = *core.counts();
     Ok(report)
-}
-
-fn apply_event(e: &Event, silent: &mut bool, alarmed: &mut bool) {
-    match e.kind {
-        EventKind::TelemetrySilent => *silent = true,
-        EventKind::TelemetryBack => *silent = false,
-        // An alarm record with bits 0 and no servo is "all alarms cleared".
-        EventKind::Alarm => *alarmed = e.servo_id.is_some() && e.bits.unwrap_or(0) != 0,
-        _ => {}
-    }
 }
 
 /// Options of [`replay_against_sim`].
@@ -503,13 +629,81 @@ pub struct SimReplayOptions {
     pub output: Option<PathBuf>,
 }
 
+/// When, in simulator time, `replay --against sim` plays each recorded cycle.
+#[derive(Debug, Clone, Copy)]
+struct SimTimes {
+    /// A lockstep recording's host clock is the simulator's own (the daemon's heartbeats set
+    /// it): replay at the same instants.
+    virtual_origin_ns: Option<u64>,
+    /// Otherwise the recording starts at an arbitrary board time: its first cycle maps onto the
+    /// simulator's first period.
+    first_board_us: Option<u64>,
+    period_us: u64,
+}
+
+impl SimTimes {
+    fn of(rec: &Recording, period: Duration) -> Self {
+        let period_us = u64::try_from(period.as_micros()).unwrap_or(u64::MAX);
+        let lockstep = rec.test.get(META_PACING).is_some_and(|p| p == "lockstep");
+        let origin = rec.host_origin_ns();
+        let virtual_origin_ns = lockstep.then_some(origin);
+        let first_board_us = rec
+            .cycles
+            .iter()
+            .find_map(|c| c.goals.and_then(|g| g.stamp.board_time_us));
+        Self {
+            virtual_origin_ns,
+            first_board_us,
+            period_us,
+        }
+    }
+
+    /// The simulator time of `cycle`; `prev` is the previous cycle's.
+    fn cycle_us(&self, cycle: &RecordedCycle, prev: u64) -> u64 {
+        if let Some(o) = self.virtual_origin_ns {
+            return cycle.host_time_ns.saturating_sub(o) / 1000;
+        }
+        let board = cycle.goals.and_then(|g| g.stamp.board_time_us);
+        match (board, self.first_board_us) {
+            (Some(b), Some(f)) => (b + self.period_us).saturating_sub(f),
+            _ => prev + self.period_us,
+        }
+    }
+}
+
+/// Advances the lockstep simulator to `until_us` (a heartbeat) and waits for its frame of that
+/// instant; false when the frame was lost. The simulator answers within microseconds, so the
+/// wait is the daemon's short bound: the frame only confirms the step, no time depends on it.
+async fn advance<T>(
+    tel: &mut TelemetryClient<T>,
+    tick: u32,
+    until_us: u64,
+) -> Result<bool, ReplayError>
+where
+    T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
+{
+    tel.heartbeat(tick, (until_us & u64::from(u32::MAX)) as u32)
+        .await?;
+    let deadline = tokio::time::Instant::now() + LOCKSTEP_FRAME_WAIT;
+    loop {
+        match tel.next_sensor(deadline).await {
+            Ok(s) if s.time_us >= until_us => return Ok(true),
+            Ok(_) => continue,
+            Err(TelemetryClientError::Timeout { .. }) => return Ok(false),
+            Err(e) => return Err(e.into()),
+        }
+    }
+}
+
 /// Plays `rec`'s goals to the simulated servos in lockstep and compares the encoder readings.
 pub async fn replay_against_sim(
     rec: &Recording,
     options: &SimReplayOptions,
 ) -> Result<SimReplayReport, ReplayError> {
     let config = rec.config()?;
-    let limits = config.servos.joint_limits()?;
+    // Only for its start-up hold and its joint limits: the replay's goals are the recording's.
+    let mut core = CycleCore::new(&config)?;
+    let limits = *core.limits();
     let scenario_name = options
         .scenario
         .clone()
@@ -537,8 +731,8 @@ pub async fn replay_against_sim(
     let bus_io = open_serial(bus_port.open_path(), config.link.baud, false)?.stream;
     let tel_io = open_serial(tel_port.open_path(), config.link.telemetry_baud, false)?.stream;
     let mut master_cfg = MasterConfig::from_daemon(&config);
-    // Lockstep: no simulated time passes while waiting; be generous with the wall clock.
-    master_cfg.timeout_padding = master_cfg.timeout_padding.max(Duration::from_millis(200));
+    // As the daemon in lockstep: a lost reply costs tens of milliseconds, not seconds.
+    master_cfg.timeout_padding = master_cfg.timeout_padding.max(LOCKSTEP_TIMEOUT_PADDING);
     let mut bus = DxlMaster::new(bus_io, master_cfg, health.clone());
     let mut tel = TelemetryClient::new(tel_io, health);
     let ids = config.servos.ids;
@@ -556,23 +750,29 @@ pub async fn replay_against_sim(
 
     let rate = config.cycle.rate_hz.min(u32::from(u16::MAX)) as u16;
     tel.set_stream_rate(rate).await?;
+    let times = SimTimes::of(rec, config.period());
+    // The daemon's start-up: goals := the present positions (clamped) before torque-on, so
+    // torque-on holds the legs where they are instead of at the servos' power-on goals.
+    let mut startup_cursor = 0usize;
+    let startup = bus
+        .read_present_positions(Duration::from_secs(1), &mut startup_cursor)
+        .await?;
+    core.handle_startup_positions(&std::array::from_fn(|i| startup.ticks(i)));
+    if let Some(hold) = core.shutdown_goals() {
+        bus.write_goals(&hold).await?;
+    }
     let speed = config.controller.speed_positioning.to_le_bytes();
     let entries: [SyncWriteEntry<'_>; SERVO_COUNT] = std::array::from_fn(|i| SyncWriteEntry {
         id: ids[i],
         data: &speed,
     });
-    bus.sync_write(MOVING_SPEED, 2, &entries).await?;
+    let speed_reg = &reg::MOVING_SPEED;
+    bus.sync_write(speed_reg.address, speed_reg.width, &entries)
+        .await?;
     for &id in &ids {
-        bus.write_u8(id, TORQUE_ENABLE, 1).await?;
+        bus.write_u8(id, reg::TORQUE_ENABLE.address, 1).await?;
     }
 
-    // A recording from the prototype starts at an arbitrary board time: map its first cycle
-    // onto the simulator's first period (a simulated recording maps onto itself).
-    let period_us = u64::try_from(config.period().as_micros()).unwrap_or(u64::MAX);
-    let first_board = rec
-        .cycles
-        .iter()
-        .find_map(|c| c.goals.and_then(|g| g.stamp.board_time_us));
     let mut sums = [0u64; SERVO_COUNT];
     let mut joints: Vec<JointDiff> = (0..SERVO_COUNT)
         .map(|i| JointDiff {
@@ -581,27 +781,15 @@ pub async fn replay_against_sim(
         })
         .collect();
     let mut cursor = 0usize;
+    let mut lost_frames = 0u64;
     let mut sim_time = 0u64;
     let mut tick = 0u32;
     for cycle in &rec.cycles {
         let Some(goals) = cycle.goals else { continue };
-        sim_time = match (goals.stamp.board_time_us, first_board) {
-            (Some(b), Some(f)) => (b + period_us).saturating_sub(f),
-            _ => sim_time + period_us,
-        };
+        sim_time = times.cycle_us(cycle, sim_time);
         tick = tick.wrapping_add(1);
-        tel.heartbeat(tick, (sim_time & u64::from(u32::MAX)) as u32)
-            .await?;
-        let deadline = tokio::time::Instant::now() + FRAME_WAIT;
-        loop {
-            match tel.next_sensor(deadline).await {
-                Ok(s) if s.time_us >= sim_time => break,
-                Ok(_) => continue,
-                Err(TelemetryClientError::Timeout { .. }) => {
-                    return Err(ReplayError::Timeout(sim_time))
-                }
-                Err(e) => return Err(e.into()),
-            }
+        if !advance(&mut tel, tick, sim_time).await? {
+            lost_frames += 1;
         }
         for write in &cycle.speed_writes {
             let data: Vec<[u8; 2]> = write.iter().map(|(_, v)| v.to_le_bytes()).collect();
@@ -610,8 +798,10 @@ pub async fn replay_against_sim(
                 .zip(&data)
                 .map(|((id, _), d)| SyncWriteEntry { id: *id, data: d })
                 .collect();
-            bus.sync_write(MOVING_SPEED, 2, &entries).await?;
+            bus.sync_write(speed_reg.address, speed_reg.width, &entries)
+                .await?;
         }
+        // Recorded goals (holds included) re-sent through the configured clamp, nothing else.
         let clamped = limits.clamp(&goals.ticks);
         bus.write_goals(&clamped).await?;
         let readout = bus
@@ -679,6 +869,7 @@ pub async fn replay_against_sim(
     Ok(SimReplayReport {
         scenario: scenario.name.clone(),
         cycles: rec.cycles.len() as u64,
+        lost_frames,
         joints,
     })
 }

@@ -4,7 +4,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::faults::{BoardFaultAction, BoardFaultSchedule, FaultConfig, FaultyLink};
+use crate::faults::{
+    BoardFaultAction, BoardFaultSchedule, FaultConfig, FaultyLink, PortLink, PortLoss,
+};
 
 use super::wire::{Channel, Wire};
 use super::{
@@ -28,6 +30,8 @@ const READ_CHUNK: usize = 4096;
 struct LinkPath {
     inbound: FaultyLink,
     outbound: FaultyLink,
+    /// Closed for good by fault `port_loss`: nothing is read from or sent on it any more.
+    lost: bool,
 }
 
 pub(crate) struct Engine<B: ServedBoard, W: Wire> {
@@ -49,6 +53,8 @@ pub(crate) struct Engine<B: ServedBoard, W: Wire> {
     /// Wall-clock µs until which the simulated bus is busy (bus timing only).
     bus_free_us: u64,
     schedule: BoardFaultSchedule,
+    /// Fault `port_loss` not applied yet: the link and the simulated time (µs) it goes at.
+    port_loss: Option<(Channel, u64)>,
     last_pace_warning_us: Option<u64>,
     actions: Vec<BoardFaultAction>,
     rx: Vec<u8>,
@@ -78,11 +84,16 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         let path = |stream: u64| LinkPath {
             inbound: FaultyLink::new(&inbound_cfg, seed, stream),
             outbound: FaultyLink::new(&config.faults, seed, stream + 1),
+            lost: false,
         };
         let bus = (wiring == Wiring::Split).then(|| path(2));
         if config.faults.echo && bus.is_none() {
             tracing::warn!("fault `echo` applies to the bus link of the split arrangement; ignored on a single link");
         }
+        let port_loss = config
+            .faults
+            .port_loss
+            .and_then(|loss| port_loss_channel(loss, wiring).map(|ch| (ch, loss.at_us)));
         Self {
             board,
             wire,
@@ -100,6 +111,7 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             bus,
             bus_free_us: 0,
             schedule: BoardFaultSchedule::new(&config.faults),
+            port_loss,
             last_pace_warning_us: None,
             actions: Vec::new(),
             rx: vec![0; READ_CHUNK],
@@ -224,11 +236,12 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         Ok(board_now)
     }
 
-    /// Moves what the board has to send into the outbound lines.
+    /// Moves what the board has to send into the outbound lines (what it sends on a lost link is
+    /// taken from it and discarded).
     fn collect_output(&mut self, b: &mut B, now: u64) {
         self.tx.clear();
         b.poll_host_transmit(&mut self.tx);
-        if !self.tx.is_empty() {
+        if !self.tx.is_empty() && !self.host.lost {
             self.host.outbound.send(now, &self.tx);
         }
         if self.bus.is_some() {
@@ -245,10 +258,16 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
     }
 
     fn apply_due_faults(&mut self, b: &mut B) {
+        let board_now = b.now_us();
+        if let Some((ch, at_us)) = self.port_loss {
+            if board_now >= at_us {
+                self.port_loss = None;
+                self.lose_link(ch, board_now);
+            }
+        }
         if self.schedule.is_empty() {
             return;
         }
-        let board_now = b.now_us();
         self.actions.clear();
         self.schedule.poll(board_now, &mut self.actions);
         for action in self.actions.drain(..) {
@@ -264,7 +283,37 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         }
     }
 
+    /// Fault `port_loss`: closes the link for good; bytes still in flight on it are gone.
+    fn lose_link(&mut self, ch: Channel, board_now: u64) {
+        let Some(path) = self.path_mut(ch) else {
+            return;
+        };
+        path.lost = true;
+        path.inbound.clear();
+        path.outbound.clear();
+        tracing::warn!(link = ?ch, board_us = board_now, "fault port_loss: link closed for good");
+        self.wire.close(ch);
+    }
+
+    fn path_mut(&mut self, ch: Channel) -> Option<&mut LinkPath> {
+        match ch {
+            Channel::Host => Some(&mut self.host),
+            Channel::Bus => self.bus.as_mut(),
+        }
+    }
+
+    fn is_lost(&self, ch: Channel) -> bool {
+        match ch {
+            Channel::Host => self.host.lost,
+            // A missing bus path counts as lost: there is nothing to read or send on it.
+            Channel::Bus => self.bus.as_ref().is_none_or(|p| p.lost),
+        }
+    }
+
     fn pump_input(&mut self, b: &mut B, ch: Channel, now: u64) -> Result<(), ServeError> {
+        if self.is_lost(ch) {
+            return Ok(());
+        }
         loop {
             let n = self.wire.read(ch, &mut self.rx)?;
             if n == 0 {
@@ -323,7 +372,7 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             } else {
                 now
             };
-            if let Some(bus) = &mut self.bus {
+            if let Some(bus) = self.bus.as_mut().filter(|b| !b.lost) {
                 bus.outbound.send(at, &self.tx);
             }
             if delay.is_none() {
@@ -333,6 +382,9 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
     }
 
     fn deliver(&mut self, ch: Channel, now: u64) -> Result<(), ServeError> {
+        if self.is_lost(ch) {
+            return Ok(());
+        }
         self.tx.clear();
         let tx = &mut self.tx;
         if let Some(path) = match ch {
@@ -375,6 +427,25 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
                 counters.dropped = i.dropped + o.dropped;
                 counters.corrupted = i.corrupted + o.corrupted;
             }
+        }
+    }
+}
+
+/// The channel a `port_loss` fault closes under `wiring`, or `None` (with a warning) when that link
+/// does not exist in this arrangement.
+fn port_loss_channel(loss: PortLoss, wiring: Wiring) -> Option<Channel> {
+    match (loss.link, wiring) {
+        (PortLink::Bus, Wiring::Split) => Some(Channel::Bus),
+        (PortLink::Telemetry, Wiring::Split) | (PortLink::Single, Wiring::SingleLink) => {
+            Some(Channel::Host)
+        }
+        (link, wiring) => {
+            tracing::warn!(
+                %link,
+                ?wiring,
+                "fault `port_loss`: this arrangement has no such link; ignored"
+            );
+            None
         }
     }
 }

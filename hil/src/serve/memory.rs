@@ -106,8 +106,16 @@ impl Pipe {
     }
 
     fn close(&self) {
+        self.close_with(false);
+    }
+
+    /// Closes this direction; with `discard`, what the reader has not read yet is lost with it.
+    fn close_with(&self, discard: bool) {
         {
             let mut s = lock(&self.state);
+            if discard {
+                s.buf.clear();
+            }
             s.closed = true;
             if let Some(w) = s.waker.take() {
                 w.wake();
@@ -237,6 +245,16 @@ impl MemoryLink {
     pub fn is_closed(&self) -> bool {
         let s = lock(&self.rx.state);
         s.closed && s.buf.is_empty()
+    }
+
+    /// Cuts the link as an unplugged adapter would: what the peer has not read yet is lost, the
+    /// peer reads end of file at once and its writes fail. Consumes this end.
+    pub(crate) fn sever(self) {
+        // The peer's writes fail from before it can see end of file.
+        self.rx.close();
+        self.tx.close_with(true);
+        // Dropping closes both directions again (see `Drop`), which changes nothing more.
+        drop(self);
     }
 }
 

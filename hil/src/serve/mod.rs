@@ -17,8 +17,12 @@
 //! for a seed and goes as fast as the host.
 //!
 //! Faults ([`crate::faults`]): byte drop/corruption on both directions of every link, latency on
-//! the board's transmissions, an echoing bus adapter, and board-level faults applied through
-//! [`ServedBoard::apply_fault`] at their scheduled simulated times.
+//! the board's transmissions, an echoing bus adapter, board-level faults applied through
+//! [`ServedBoard::apply_fault`] at their scheduled simulated times, and the loss of a whole link
+//! ([`crate::faults::PortLoss`]): at its simulated time the loop closes that pty (master and its
+//! own slave fd, so the client's open slave reads end of file, its writes fail with EIO, the device
+//! and its symlink are gone) or shuts that in-memory link (the host end reads end of file, its
+//! writes fail with `BrokenPipe`), and goes on serving the other link.
 
 mod engine;
 mod memory;
@@ -455,7 +459,7 @@ pub fn start_memory<B: ServedBoard>(
             let (tel_host, tel_sim) = pair();
             let wire = MemoryWire {
                 bus: Some(bus_sim),
-                host: tel_sim,
+                host: Some(tel_sim),
                 bell: doorbell.clone(),
             };
             let host = MemoryHost {
@@ -469,7 +473,7 @@ pub fn start_memory<B: ServedBoard>(
             let (host_end, sim_end) = pair();
             let wire = MemoryWire {
                 bus: None,
-                host: sim_end,
+                host: Some(sim_end),
                 bell: doorbell.clone(),
             };
             let host = MemoryHost {

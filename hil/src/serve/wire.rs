@@ -29,6 +29,9 @@ pub(crate) trait Wire: Send {
     fn read(&mut self, ch: Channel, buf: &mut [u8]) -> Result<usize, ServeError>;
     /// Writes without blocking; returns how many bytes the link took (the rest is lost, as on a UART).
     fn write(&mut self, ch: Channel, data: &[u8]) -> Result<usize, ServeError>;
+    /// Closes a link for good, as a vanished USB adapter would (fault `port_loss`): the client
+    /// reads end of file, its writes fail. Afterwards the channel reads nothing and swallows writes.
+    fn close(&mut self, ch: Channel);
 }
 
 /// Wakes a sleeping serving loop from another thread.
@@ -52,10 +55,11 @@ impl Bell {
     }
 }
 
-/// Ptys: one (single link) or two (split), plus the self-pipe for wake-ups.
+/// Ptys: one (single link) or two (split), plus the self-pipe for wake-ups. A link closed by
+/// [`Wire::close`] is `None`.
 pub(crate) struct PtyWire {
     pub(crate) bus: Option<Pty>,
-    pub(crate) host: Pty,
+    pub(crate) host: Option<Pty>,
     wake_rx: OwnedFd,
     last_sweep: Instant,
 }
@@ -75,7 +79,7 @@ impl PtyWire {
         Ok((
             Self {
                 bus,
-                host,
+                host: Some(host),
                 wake_rx: rx,
                 last_sweep: Instant::now(),
             },
@@ -86,7 +90,7 @@ impl PtyWire {
     fn pty(&self, ch: Channel) -> Option<&Pty> {
         match ch {
             Channel::Bus => self.bus.as_ref(),
-            Channel::Host => Some(&self.host),
+            Channel::Host => self.host.as_ref(),
         }
     }
 }
@@ -95,7 +99,7 @@ impl Wire for PtyWire {
     fn wait(&mut self, timeout: Option<Duration>) -> Result<(), ServeError> {
         if self.last_sweep.elapsed() >= EXCLUSIVE_SWEEP {
             self.last_sweep = Instant::now();
-            for pty in std::iter::once(&self.host).chain(self.bus.as_ref()) {
+            for pty in self.host.iter().chain(self.bus.as_ref()) {
                 if let Err(e) = pty.clear_exclusive() {
                     tracing::debug!(path = %pty.path().display(), error = %e, "TIOCNXCL failed");
                 }
@@ -106,12 +110,15 @@ impl Wire for PtyWire {
         }
         // Wake up for the next sweep even when nothing else happens (lockstep, idle host).
         let timeout = Some(timeout.map_or(EXCLUSIVE_SWEEP, |t| t.min(EXCLUSIVE_SWEEP)));
-        // A fixed array (no allocation per pass); without a bus the host pty fills the last slot twice.
-        let bus = self.bus.as_ref().unwrap_or(&self.host);
+        // A fixed array (no allocation per pass); a missing pty (no bus, or a link closed by
+        // `close`) leaves its slot to the wake-up pipe, polled twice.
+        let wake = self.wake_rx.as_fd();
+        let host = self.host.as_ref().map_or(wake, Pty::master);
+        let bus = self.bus.as_ref().map_or(wake, Pty::master);
         let mut fds = [
-            PollFd::new(self.wake_rx.as_fd(), PollFlags::POLLIN),
-            PollFd::new(self.host.master(), PollFlags::POLLIN),
-            PollFd::new(bus.master(), PollFlags::POLLIN),
+            PollFd::new(wake, PollFlags::POLLIN),
+            PollFd::new(host, PollFlags::POLLIN),
+            PollFd::new(bus, PollFlags::POLLIN),
         ];
         let ts = timeout.map(TimeSpec::from_duration);
         match nix::poll::ppoll(&mut fds, ts, None) {
@@ -152,12 +159,27 @@ impl Wire for PtyWire {
             None => Ok(data.len()),
         }
     }
+
+    fn close(&mut self, ch: Channel) {
+        let slot = match ch {
+            Channel::Bus => &mut self.bus,
+            Channel::Host => &mut self.host,
+        };
+        // Dropping the pty closes its master and the simulator's own slave fd: the kernel hangs
+        // up the slave, so a client's reads return end of file, its writes EIO, and the device
+        // node (and the symlink, which the drop removes) is gone, as for an unplugged adapter.
+        if let Some(pty) = slot.take() {
+            tracing::debug!(path = %pty.path().display(), "pty closed");
+            drop(pty);
+        }
+    }
 }
 
-/// In-memory links sharing one doorbell that every host-side write rings.
+/// In-memory links sharing one doorbell that every host-side write rings. A link closed by
+/// [`Wire::close`] is `None`.
 pub(crate) struct MemoryWire {
     pub(crate) bus: Option<MemoryLink>,
-    pub(crate) host: MemoryLink,
+    pub(crate) host: Option<MemoryLink>,
     pub(crate) bell: Arc<Doorbell>,
 }
 
@@ -165,15 +187,14 @@ impl MemoryWire {
     fn link(&self, ch: Channel) -> Option<&MemoryLink> {
         match ch {
             Channel::Bus => self.bus.as_ref(),
-            Channel::Host => Some(&self.host),
+            Channel::Host => self.host.as_ref(),
         }
     }
 }
 
 impl Wire for MemoryWire {
     fn wait(&mut self, timeout: Option<Duration>) -> Result<(), ServeError> {
-        let pending =
-            self.host.available() > 0 || self.bus.as_ref().is_some_and(|b| b.available() > 0);
+        let pending = self.host.iter().chain(&self.bus).any(|l| l.available() > 0);
         if !pending {
             self.bell.wait(timeout);
         }
@@ -186,5 +207,15 @@ impl Wire for MemoryWire {
 
     fn write(&mut self, ch: Channel, data: &[u8]) -> Result<usize, ServeError> {
         Ok(self.link(ch).map_or(data.len(), |l| l.send(data)))
+    }
+
+    fn close(&mut self, ch: Channel) {
+        let slot = match ch {
+            Channel::Bus => &mut self.bus,
+            Channel::Host => &mut self.host,
+        };
+        if let Some(link) = slot.take() {
+            link.sever();
+        }
     }
 }

@@ -3,11 +3,10 @@
 use std::collections::VecDeque;
 
 use landing_gear_protocol::ax18::{reg, ControlMemory};
-use landing_gear_protocol::dxl::{
-    DecoderStats, InstructionDecoder, InstructionPacket, StatusPacket, MAX_PACKET_LEN,
-};
+use landing_gear_protocol::dxl::{DecoderStats, InstructionPacket, StatusPacket, MAX_PACKET_LEN};
 
-use super::{servo_id, EmulatedServo, ServoParams, PROTOTYPE_ANGLE_LIMITS};
+use super::receiver::ServoReceiver;
+use super::{servo_id, EmulatedServo, GoalWatch, ServoParams, PROTOTYPE_ANGLE_LIMITS};
 
 /// Servos on the bus: two per leg.
 pub const SERVO_COUNT: usize = 8;
@@ -15,9 +14,6 @@ pub const SERVO_COUNT: usize = 8;
 /// Replies held at most; older ones are dropped (and counted) beyond it. Far more than one
 /// request can produce (8 servos sharing an ID).
 const REPLY_QUEUE_LEN: usize = 64;
-
-/// Bytes fed to the decoder between polls: well under its buffer, so nothing overflows.
-const FEED_CHUNK: usize = 1024;
 
 /// One status packet waiting to be sent, with the Return Delay Time of the servo that sends it.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -64,11 +60,17 @@ pub struct BusStats {
 }
 
 /// The eight servos, indexed 2 * leg + joint (leg order LF, RF, LB, RB; joint 0 hip, 1 knee),
-/// with a decoder for the master's bytes and a queue of replies.
+/// with a receiver for the master's bytes and a queue of replies.
+///
+/// The receiver frames packets as an AX-18A does: once it has seen `FF FF ID LEN` it waits for
+/// all LEN bytes, and a packet whose checksum then fails is dropped whole, bytes of a later packet
+/// swallowed inside included (no rescan for a header inside it, unlike the master-side decoder of
+/// the protocol crate). A partial packet is dropped only by [`reset_decoder`](Self::reset_decoder),
+/// which the board calls after 100 ms of its time without a byte.
 #[derive(Debug)]
 pub struct ServoBus {
     servos: [EmulatedServo; SERVO_COUNT],
-    decoder: InstructionDecoder,
+    decoder: ServoReceiver,
     replies: VecDeque<BusReply>,
     stats: BusStats,
 }
@@ -99,7 +101,7 @@ impl ServoBus {
         });
         Self {
             servos,
-            decoder: InstructionDecoder::new(),
+            decoder: ServoReceiver::new(),
             replies: VecDeque::with_capacity(REPLY_QUEUE_LEN),
             stats: BusStats::default(),
         }
@@ -108,18 +110,18 @@ impl ServoBus {
     /// Bytes from the master (any chunking): decoded, executed by every servo concerned, replies
     /// queued for [`poll_reply`](Self::poll_reply).
     pub fn handle_bytes(&mut self, bytes: &[u8]) {
-        for chunk in bytes.chunks(FEED_CHUNK) {
-            self.decoder.handle_bytes(chunk);
-            while let Some(decoded) = self.decoder.poll() {
-                self.stats.packets += 1;
-                match decoded {
-                    Ok(packet) => self.dispatch(&packet),
-                    Err((id, _)) => {
-                        self.stats.invalid_packets += 1;
-                        for i in 0..SERVO_COUNT {
-                            if let Some(status) = self.servos[i].handle_invalid(id) {
-                                self.queue(i, &status);
-                            }
+        for &byte in bytes {
+            let Some(decoded) = self.decoder.push(byte) else {
+                continue;
+            };
+            self.stats.packets += 1;
+            match decoded {
+                Ok(packet) => self.dispatch(&packet),
+                Err((id, _)) => {
+                    self.stats.invalid_packets += 1;
+                    for i in 0..SERVO_COUNT {
+                        if let Some(status) = self.servos[i].handle_invalid(id) {
+                            self.queue(i, &status);
                         }
                     }
                 }
@@ -188,7 +190,7 @@ impl ServoBus {
         self.decoder.buffered()
     }
 
-    /// The decoder's counters (dropped bytes, checksum failures).
+    /// The receiver's counters (dropped bytes, checksum failures), in the protocol crate's terms.
     pub fn decoder_stats(&self) -> DecoderStats {
         self.decoder.stats()
     }
@@ -241,6 +243,19 @@ impl ServoBus {
     /// Mutable [`by_id`](Self::by_id).
     pub fn by_id_mut(&mut self, id: u8) -> Option<&mut EmulatedServo> {
         self.servos.iter_mut().find(|s| s.id() == id)
+    }
+
+    /// Every servo's [`GoalWatch`], in index order (2 * leg + joint, which is ID - 1 for the
+    /// prototype's IDs).
+    pub fn goal_watch(&self) -> [GoalWatch; SERVO_COUNT] {
+        core::array::from_fn(|i| self.servos[i].goal_watch())
+    }
+
+    /// Starts every servo's goal watch afresh.
+    pub fn clear_goal_watch(&mut self) {
+        self.servos
+            .iter_mut()
+            .for_each(EmulatedServo::clear_goal_watch);
     }
 
     /// The servos in index order (2 * leg + joint).

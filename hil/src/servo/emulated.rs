@@ -72,6 +72,57 @@ fn touches(address: u8, len: usize, r: &Register) -> bool {
     start < usize::from(r.end()) && start + len > usize::from(r.address)
 }
 
+/// A simulator-side record of the Goal Position values a servo was sent (ground truth about what
+/// the master commanded, independent of what it logs).
+///
+/// Every checksum-valid, addressed write that touches Goal Position (30-31) counts once: WRITE,
+/// REG_WRITE (at the ACTION that executes it, or at once if the REG_WRITE itself is refused) and
+/// SYNC_WRITE, broadcast or not. The value recorded
+/// is what the register would hold after the write (a write of only one of its two bytes combines
+/// with the other); writes the servo refuses (angle limit, range) are recorded too and also
+/// counted in `refused`, since the master did send them. A silent servo records nothing. RESET and
+/// power cycles do not clear the watch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GoalWatch {
+    /// Goal Position writes received (refused ones included).
+    pub writes: u64,
+    /// Of those, how many the servo refused (the goal kept its previous value).
+    pub refused: u64,
+    /// Smallest value written, ticks (`u16::MAX` while `writes == 0`).
+    pub min: u16,
+    /// Largest value written, ticks (0 while `writes == 0`).
+    pub max: u16,
+    /// The last value written, ticks (0 while `writes == 0`).
+    pub last: u16,
+}
+
+impl Default for GoalWatch {
+    fn default() -> Self {
+        Self {
+            writes: 0,
+            refused: 0,
+            min: u16::MAX,
+            max: 0,
+            last: 0,
+        }
+    }
+}
+
+impl GoalWatch {
+    /// `(min, max)` of the values written, or `None` before the first write.
+    pub fn range(&self) -> Option<(u16, u16)> {
+        (self.writes > 0).then_some((self.min, self.max))
+    }
+
+    fn record(&mut self, value: u16, refused: bool) {
+        self.writes += 1;
+        self.refused += u64::from(refused);
+        self.min = self.min.min(value);
+        self.max = self.max.max(value);
+        self.last = value;
+    }
+}
+
 /// One emulated AX-18A.
 #[derive(Debug, Clone)]
 pub struct EmulatedServo {
@@ -97,6 +148,7 @@ pub struct EmulatedServo {
     rejection_led_s: f64,
     silent: bool,
     forced_overload: bool,
+    goal_watch: GoalWatch,
 }
 
 impl EmulatedServo {
@@ -125,6 +177,7 @@ impl EmulatedServo {
             rejection_led_s: 0.0,
             silent: false,
             forced_overload: false,
+            goal_watch: GoalWatch::default(),
         };
         s.restart_ram(angle);
         s
@@ -262,6 +315,16 @@ impl EmulatedServo {
         self.silent
     }
 
+    /// The Goal Position writes this servo received so far (see [`GoalWatch`]).
+    pub fn goal_watch(&self) -> GoalWatch {
+        self.goal_watch
+    }
+
+    /// Starts the goal watch afresh.
+    pub fn clear_goal_watch(&mut self) {
+        self.goal_watch = GoalWatch::default();
+    }
+
     /// Fault hook: while forced, the servo detects an overload at every step (with the factory
     /// Alarm Shutdown this cuts its torque, as a real overload alarm does).
     pub fn force_overload(&mut self, forced: bool) {
@@ -316,7 +379,16 @@ impl EmulatedServo {
                         self.mem.set_u8(&reg::REGISTERED, 1);
                         0
                     }
-                    Err(e) => e.error_bits().0,
+                    Err(e) => {
+                        // Refused at once: a goal in it was commanded and refused.
+                        let (address, data) = (*address, data.as_slice());
+                        if touches(address, data.len(), &reg::GOAL_POSITION) {
+                            if let Some(goal) = self.goal_after(address, data) {
+                                self.goal_watch.record(goal, true);
+                            }
+                        }
+                        e.error_bits().0
+                    }
                 }
             }
             Instruction::Action => match self.registered.take() {
@@ -367,7 +439,14 @@ impl EmulatedServo {
     /// Returns the rejection bits (0 when written).
     fn apply_write(&mut self, address: u8, data: &[u8]) -> u8 {
         let was_enabled = self.mem.get_u8(&reg::TORQUE_ENABLE) != 0;
-        if let Err(e) = self.mem.write_checked(address, data, self.mem.is_locked()) {
+        let goal = touches(address, data.len(), &reg::GOAL_POSITION)
+            .then(|| self.goal_after(address, data))
+            .flatten();
+        let result = self.mem.write_checked(address, data, self.mem.is_locked());
+        if let Some(goal) = goal {
+            self.goal_watch.record(goal, result.is_err());
+        }
+        if let Err(e) = result {
             return e.error_bits().0;
         }
         if touches(address, data.len(), &reg::TORQUE_LIMIT) {
@@ -381,6 +460,14 @@ impl EmulatedServo {
             self.setpoint = f64::from(self.mem.get(&reg::PRESENT_POSITION));
         }
         0
+    }
+
+    /// The Goal Position a write of `data` at `address` would leave, or `None` if the write does
+    /// not fit in the table.
+    fn goal_after(&self, address: u8, data: &[u8]) -> Option<u16> {
+        let mut after = self.mem.clone();
+        after.write_raw(address, data).ok()?;
+        Some(after.get(&reg::GOAL_POSITION))
     }
 
     /// Remembers a refusal for the alarm LED and applies Alarm Shutdown to it.

@@ -18,7 +18,8 @@
 //!   Goal Position) and the whole WRITE is refused, so the goal keeps its previous value. The
 //!   e-manual does not say whether the goal is clamped or ignored; refusing keeps a bad command from
 //!   moving a joint at all.
-//! * **Bad checksum**: the packet is dropped by the decoder and not answered (the e-manual lists
+//! * **Bad checksum**: the packet is dropped whole (every one of its LEN bytes, as a servo that has
+//!   committed to `FF FF ID LEN` does; see [`ServoBus`]) and not answered (the e-manual lists
 //!   the checksum bit but not whether a servo replies: with a corrupted packet the ID itself cannot be
 //!   trusted, so silence is the safe reading). The checksum error bit is therefore never sent.
 //! * **Write refused**: all or nothing (the protocol crate's `check_write`): out of range, read-only,
@@ -34,9 +35,10 @@
 
 mod bus;
 mod emulated;
+mod receiver;
 
 pub use bus::{BusReply, BusStats, ServoBus, SERVO_COUNT};
-pub use emulated::{slope_representative, EmulatedServo};
+pub use emulated::{slope_representative, EmulatedServo, GoalWatch};
 
 use landing_gear_protocol::ax18::units;
 
