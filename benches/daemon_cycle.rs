@@ -10,12 +10,13 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use landing_gear::config::DaemonConfig;
-use landing_gear::daemon::{Daemon, NoObserver, Pacing};
+use landing_gear::daemon::{Daemon, NoObserver};
 use landing_gear::health::LinkHealth;
 use landing_gear::land::DEFAULT_SIM_CONFIG;
-use landing_gear_hil::board::{Arrangement, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_memory, Clock, ServeConfig};
+use landing_gear_hil::serve::{start_memory, ServeConfig};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 fn bench_cycle(c: &mut Criterion, return_delay_us: u32) {
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -26,7 +27,8 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32) {
     let scenario = Scenario::builtin("flat").expect("scenario");
     let board = VirtualBoard::new(&scenario, Arrangement::Split, 1).expect("board");
     let serve = ServeConfig {
-        clock: Clock::Realtime { time_scale: 1.0 },
+        pacing: Pacing::Realtime,
+        time_scale: 1.0,
         bus_timing: true,
         bus_baud: 1_000_000,
         ..ServeConfig::default()

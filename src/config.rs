@@ -18,6 +18,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use landing_gear_protocol as protocol;
+use protocol::link::Arrangement;
 
 use crate::controller::config::ControllerConfig;
 use crate::controller::kinematics::LegGeometry;
@@ -112,22 +113,12 @@ impl fmt::Display for DisplayInvalid<'_> {
     }
 }
 
-/// How the host reaches the servos and the sensor board.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Arrangement {
-    /// Two ports: a U2D2 (or USB2Dynamixel) for the servo bus, the board's USB port for
-    /// telemetry.
-    Split,
-    /// One port to the board, which passes Dynamixel bytes through in ToBus/FromBus frames.
-    Single,
-}
-
 /// `[link]`: ports and baud rates.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinkConfig {
-    /// Split or single link.
+    /// Split or single link (`"split"` / `"single"`, the protocol crate's
+    /// [`Arrangement`]).
     pub arrangement: Arrangement,
     /// Servo bus device (split arrangement).
     #[serde(default)]
@@ -165,6 +156,10 @@ pub struct BusConfig {
     pub read_budget_us: u32,
     /// The adapter echoes our own bytes back (some half-duplex adapters do): remove them.
     pub echo_cancel: bool,
+    /// Send each cycle's goal SYNC_WRITE twice (before and after the reads), for a noisy bus:
+    /// nobody answers a SYNC_WRITE, so a lost copy is otherwise only replaced next cycle.
+    #[serde(default)]
+    pub repeat_goals: bool,
 }
 
 impl Default for BusConfig {
@@ -176,6 +171,7 @@ impl Default for BusConfig {
             status_return_level: 2,
             read_budget_us: 2_000,
             echo_cancel: false,
+            repeat_goals: false,
         }
     }
 }
@@ -205,7 +201,8 @@ impl ServoConfig {
 
 impl Default for ServoConfig {
     fn default() -> Self {
-        // Thesis Table 4-3 / App. C servosLimits.
+        // The firmware's App. C servosLimits (thesis Table 4-3 prints slightly different
+        // figures; docs/CONVENTIONS.md section 5), the same as `JointLimits::default`.
         Self {
             ids: [1, 2, 3, 4, 5, 6, 7, 8],
             cw_limit: [611, 51, 61, 512, 611, 51, 61, 512],
@@ -225,6 +222,9 @@ pub struct LoopConfig {
     pub telemetry_silence_ms: u32,
     /// Wait allowed for the first sensor frame after start before it counts as silence, ms.
     pub startup_grace_ms: u32,
+    /// Sensor frames the board streams per control cycle: the daemon uses the newest, so a
+    /// frame lost on a noisy link rarely costs the cycle its sample.
+    pub frames_per_cycle: u8,
     /// Consecutive missed Present Position reads after which a servo counts as missing.
     pub missed_reads: u8,
     /// How far a present position may sit beyond the configured limits before it is a fault,
@@ -238,6 +238,7 @@ impl Default for LoopConfig {
             rate_hz: 20,
             telemetry_silence_ms: 250,
             startup_grace_ms: 1000,
+            frames_per_cycle: 4,
             missed_reads: 5,
             limit_margin_ticks: 40,
         }
@@ -480,6 +481,14 @@ impl DaemonConfig {
                 "startup_grace_ms",
                 String::new(),
                 format!("{} ms is outside 0..=60000", self.cycle.startup_grace_ms),
+            ));
+        }
+        if !(1..=10).contains(&self.cycle.frames_per_cycle) {
+            return Err(bad(
+                "loop",
+                "frames_per_cycle",
+                String::new(),
+                format!("{} is outside 1..=10", self.cycle.frames_per_cycle),
             ));
         }
         if !(1..=100).contains(&self.cycle.missed_reads) {

@@ -296,7 +296,8 @@ pub struct Plan {
     pub tick: u32,
     /// Time of the cycle.
     pub now: Duration,
-    /// Write this Moving Speed to all servos first (only on a change).
+    /// Write this Moving Speed to all servos first (on a change, and on the
+    /// [`SPEED_REPEATS`] cycles after it).
     pub moving_speed: Option<u16>,
     /// Set the board LED (only on a change).
     pub led: Option<LedMode>,
@@ -311,6 +312,9 @@ pub struct Plan {
     /// every [`MISSING_PROBE_EVERY`] cycles only, so its timeouts do not eat every cycle.
     pub skip_reads: u8,
 }
+
+/// Cycles on which a new Moving Speed is written (SYNC_WRITE has no reply to confirm it).
+pub const SPEED_REPEATS: u8 = 5;
 
 /// A missing servo is read once every this many cycles.
 pub const MISSING_PROBE_EVERY: u32 = 4;
@@ -395,6 +399,7 @@ pub struct CycleCore {
     last_goals: Option<ClampedGoals>,
     last_led: Option<LedMode>,
     last_speed: Option<u16>,
+    speed_repeats: u8,
     last_stage: Stage,
     output: Option<Output>,
     measurements: Option<Measurements>,
@@ -442,6 +447,7 @@ impl CycleCore {
             last_goals: None,
             last_led: None,
             last_speed: None,
+            speed_repeats: 0,
             last_stage: Stage::Flight,
             output: None,
             measurements: None,
@@ -598,9 +604,15 @@ impl CycleCore {
         } else if let Some(out) = &stepped {
             if let Some(v) = out.moving_speed {
                 if self.last_speed != Some(v) {
-                    moving_speed = Some(v);
                     self.last_speed = Some(v);
+                    self.speed_repeats = SPEED_REPEATS;
                 }
+            }
+            // Nobody answers a SYNC_WRITE: a change of Moving Speed is sent on several cycles
+            // so one packet lost on a noisy bus does not leave the legs at the old speed.
+            if self.speed_repeats > 0 {
+                self.speed_repeats -= 1;
+                moving_speed = self.last_speed;
             }
             self.all_known()
                 .then(|| self.limits.clamp(&out.goals_ticks))

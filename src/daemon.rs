@@ -35,6 +35,9 @@ use crate::safety::ClampedGoals;
 use crate::telemetry_client::{BoardEvent, SensorSample, TelemetryClient, TelemetryClientError};
 
 pub use crate::cycle::CycleEvent as DaemonEvent;
+/// How the daemon paces its cycles: the protocol crate's [`Pacing`] (the simulator's too),
+/// re-exported so `daemon::Pacing` names the one type.
+pub use landing_gear_protocol::link::Pacing;
 
 /// Reply-timeout padding in lockstep: a lost reply costs at most this much wall time beyond
 /// its wire time.
@@ -183,15 +186,6 @@ impl DaemonError {
     }
 }
 
-/// How the daemon paces its cycles.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Pacing {
-    /// Wall-clock period; the board streams at the control rate and heartbeats are watchdog kicks.
-    Realtime,
-    /// Virtual time: each heartbeat advances the simulator one period; deterministic.
-    Lockstep,
-}
-
 /// Everything one cycle produced, handed to the [`Observer`].
 #[derive(Debug)]
 pub struct CycleReport<'a> {
@@ -304,6 +298,18 @@ impl<B, T> std::fmt::Debug for Daemon<B, T> {
             .field("period", &self.period)
             .finish_non_exhaustive()
     }
+}
+
+/// The newer of two frames of one cycle, keeping the older one's range when only it carries a
+/// fresh measurement: the range sensor updates slower than the stream, and the controller
+/// must not miss a reading because a newer frame came without one.
+fn newer_sample(older: &SensorSample, mut newer: SensorSample) -> SensorSample {
+    if newer.frame.fresh_range_mm().is_none() && older.frame.fresh_range_mm().is_some() {
+        newer.frame.range_mm = older.frame.range_mm;
+        newer.frame.range_status = older.frame.range_status;
+    }
+    newer.lost_before = newer.lost_before.saturating_add(older.lost_before);
+    newer
 }
 
 /// Retries a start-up bus call: immediately once, then after a parser-resync gap.
@@ -694,7 +700,9 @@ where
 
     /// Prepares the board link: stream rate equal to the control rate, LED off.
     pub async fn start_telemetry(&mut self) -> Result<(), DaemonError> {
-        let rate = self.config.cycle.rate_hz.min(u32::from(u16::MAX)) as u16;
+        let rate = (self.config.cycle.rate_hz * u32::from(self.config.cycle.frames_per_cycle)).min(
+            u32::from(landing_gear_protocol::telemetry::board::MAX_STREAM_RATE_HZ),
+        ) as u16;
         if let Err(e) = self.telemetry.set_stream_rate(rate).await {
             return Err(self.telemetry_error(e));
         }
@@ -837,6 +845,15 @@ where
             };
         }
         self.core.handle_reads(now, &self.reads);
+        if self.config.bus.repeat_goals {
+            // A second copy after the reads: a copy lost to a corrupted byte, or swallowed by a
+            // servo parser waiting out a corrupted LEN, is usually delivered by this one.
+            if let Some(goals) = &plan.goals {
+                if let Err(e) = self.bus.write_goals(goals).await {
+                    return Err(self.bus_error(e));
+                }
+            }
+        }
         self.drain_events(observer);
 
         let stepped = sample.is_some() && !plan.holding;
@@ -894,7 +911,21 @@ where
         loop {
             let slice = (Instant::now() + LOCKSTEP_POLL).min(deadline);
             match self.telemetry.recv_until_quiet(slice).await {
-                Ok(Some(BoardEvent::Sensor(s))) if s.time_us > after_us => return Ok(Some(s)),
+                Ok(Some(BoardEvent::Sensor(s))) if s.time_us > after_us => {
+                    // An advance over more than one stream period yields several frames: the
+                    // newest is this cycle's.
+                    let mut newest = s;
+                    loop {
+                        match self.telemetry.recv_ready().await {
+                            Ok(Some(BoardEvent::Sensor(n))) if n.time_us > newest.time_us => {
+                                newest = newer_sample(&newest, n);
+                            }
+                            Ok(Some(_)) => {}
+                            Ok(None) => return Ok(Some(newest)),
+                            Err(e) => return Err(self.telemetry_error(e)),
+                        }
+                    }
+                }
                 Ok(Some(_)) => continue,
                 Ok(None) => {
                     if Instant::now() >= deadline || damaged(&self.health) > before {
@@ -912,7 +943,12 @@ where
         let mut newest = None;
         loop {
             match self.telemetry.recv_ready().await {
-                Ok(Some(BoardEvent::Sensor(s))) => newest = Some(s),
+                Ok(Some(BoardEvent::Sensor(s))) => {
+                    newest = Some(match &newest {
+                        Some(old) => newer_sample(old, s),
+                        None => s,
+                    });
+                }
                 Ok(Some(_)) => {}
                 Ok(None) => return Ok(newest),
                 Err(e) => return Err(self.telemetry_error(e)),

@@ -9,20 +9,20 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use landing_gear_hil::board::{Arrangement, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::faults::FaultConfig;
 use landing_gear_hil::plant::GroundTruth;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{self, Clock, PtyLinks, ServeConfig, SimHandle};
+use landing_gear_hil::serve::{self, PtyLinks, ServeConfig, SimHandle};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use serde::Serialize;
 
 use crate::bus::BusTap;
-use crate::config::{Arrangement as LinkArrangement, ConfigError, DaemonConfig};
+use crate::config::{ConfigError, DaemonConfig};
 use crate::controller::{AttitudeLaw, Event, Stage};
 use crate::cycle::{CycleEvent, FaultCounts, TIPPED_RAD};
 use crate::daemon::{
-    CycleReport, Daemon, DaemonError, DaemonEvent, Observer, Pacing, PortNames, StartupReport,
-    StopReason,
+    CycleReport, Daemon, DaemonError, DaemonEvent, Observer, PortNames, StartupReport, StopReason,
 };
 use crate::health::{HealthSnapshot, LinkHealth};
 use crate::transport::{open_serial, TransportError};
@@ -568,9 +568,9 @@ impl LandOptions {
             config.cycle.rate_hz = rate;
         }
         config.link.arrangement = if self.single_link {
-            LinkArrangement::Single
+            Arrangement::Single
         } else {
-            LinkArrangement::Split
+            Arrangement::Split
         };
         let seed = self.seed.unwrap_or(scenario.run.seed);
         Ok(LandPlan {
@@ -610,16 +610,16 @@ pub async fn land_with(
     let scenario = &plan.scenario;
     let config = plan.config.clone();
     let arrangement = if opts.single_link {
-        Arrangement::SingleLink
+        Arrangement::Single
     } else {
         Arrangement::Split
     };
     let board = VirtualBoard::new(scenario, arrangement, plan.seed)
         .map_err(|e| LandError::Sim(e.to_string()))?;
     let clock = if opts.realtime {
-        Clock::Realtime { time_scale: 1.0 }
+        Pacing::Realtime
     } else {
-        Clock::Lockstep
+        Pacing::Lockstep
     };
     let mut serve_cfg = ServeConfig::for_scenario(scenario, clock, plan.seed);
     // The daemon decides when the run ends; the scenario's duration bounds the cycle count.

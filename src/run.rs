@@ -3,9 +3,11 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use crate::config::{Arrangement, ConfigError, DaemonConfig};
+use landing_gear_protocol::link::{Arrangement, Pacing};
+
+use crate::config::{ConfigError, DaemonConfig};
 use crate::daemon::{
-    Daemon, DaemonError, NoObserver, Observer, Pacing, PortNames, StartupReport, StopReason,
+    Daemon, DaemonError, NoObserver, Observer, PortNames, StartupReport, StopReason,
 };
 use crate::health::LinkHealth;
 use crate::telemetry_client::SingleLink;

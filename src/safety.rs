@@ -1,5 +1,5 @@
 //! Joint limits and the final clamp applied to every goal position right before it is encoded
-//! for the wire (thesis Table 4-3 / App. C `servosLimits`; CONVENTIONS.md).
+//! for the wire (thesis Table 4-3 / App. C `servosLimits`; docs/CONVENTIONS.md).
 //!
 //! The writer takes a [`ClampedGoals`], which only [`JointLimits::clamp`] can build, so no code
 //! path can send unclamped goals.
@@ -26,7 +26,7 @@ pub enum SafetyError {
 
 /// CW (lower) and CCW (upper) goal limits per servo, ticks; index = servo id - 1.
 ///
-/// Defaults are the firmware's `servosLimits()` (CONVENTIONS.md): left hips (IDs 1, 5)
+/// Defaults are the firmware's `servosLimits()` (docs/CONVENTIONS.md): left hips (IDs 1, 5)
 /// 611..963, left knees (2, 6) 51..512, right hips (3, 7) 61..413, right knees (4, 8)
 /// 512..973. Table 4-3 prints slightly different figures (e.g. left knee 106..512, right
 /// knee 512..918); the firmware's are the ones the servos ran with.

@@ -23,24 +23,21 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use clap::{Args, ValueEnum};
-use landing_gear_hil::board::{Arrangement, BoardError, VirtualBoard};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
+use clap::Args;
+use landing_gear_hil::board::{BoardError, VirtualBoard};
 use landing_gear_hil::faults::{FaultConfig, FaultSpecError};
 use landing_gear_hil::scenario::{Scenario, ScenarioError};
-use landing_gear_hil::serve::{
-    self, Clock, PtyLinks, ServeConfig, ServeError, ServedPort, SimExit,
-};
+use landing_gear_hil::serve::{self, PtyLinks, ServeConfig, ServeError, ServedPort, SimExit};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 /// How often the command looks at its stop flag and the simulator.
 const SUPERVISE_PERIOD: Duration = Duration::from_millis(20);
 
-/// Which links the virtual board is wired with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum SimArrangement {
-    /// Two ptys: the Dynamixel bus and the telemetry link.
-    Split,
-    /// One pty carrying telemetry with the bus bytes passed through.
-    Single,
+/// `--arrangement split|single`: the protocol crate's [`Arrangement`] by its lowercase name.
+fn arrangement_parser() -> impl TypedValueParser<Value = Arrangement> {
+    PossibleValuesParser::new(Arrangement::ALL.map(Arrangement::as_str))
+        .try_map(|name| name.parse::<Arrangement>())
 }
 
 /// Arguments of `landing-gear sim`.
@@ -58,9 +55,11 @@ pub struct SimArgs {
     /// Single-link arrangement, with a symlink at PATH to its pty (removed on exit).
     #[arg(long, value_name = "PATH")]
     pub single_link: Option<PathBuf>,
-    /// Link arrangement (default: split, or single when --single-link is given).
-    #[arg(long, value_enum)]
-    pub arrangement: Option<SimArrangement>,
+    /// Link arrangement: split (two ptys, the Dynamixel bus and the telemetry link) or single
+    /// (one pty carrying telemetry with the bus bytes passed through). Default: split, or single
+    /// when --single-link is given.
+    #[arg(long, value_parser = arrangement_parser())]
+    pub arrangement: Option<Arrangement>,
     /// Lockstep clock: time advances only on the host's heartbeats (deterministic, as fast as the host).
     #[arg(long, conflicts_with = "realtime")]
     pub lockstep: bool,
@@ -144,7 +143,7 @@ pub struct SimPlan {
     pub arrangement: Arrangement,
     /// Seed for the board and the faults.
     pub seed: u64,
-    /// Serving settings (clock, bus timing, faults, end time).
+    /// Serving settings (pacing and time scale, bus timing, faults, end time).
     pub serve: ServeConfig,
     /// Symlinks to make.
     pub links: PtyLinks,
@@ -155,17 +154,17 @@ impl SimArgs {
     pub fn plan(&self) -> Result<SimPlan, SimError> {
         let scenario = Scenario::resolve(&self.scenario)?;
         let arrangement = match (self.arrangement, self.single_link.is_some()) {
-            (Some(SimArrangement::Split), true) => {
+            (Some(Arrangement::Split), true) => {
                 return Err(SimError::Usage(
                     "--single-link needs the single arrangement".to_owned(),
                 ))
             }
-            (Some(SimArrangement::Single), _) | (None, true) => Arrangement::SingleLink,
-            (Some(SimArrangement::Split), false) | (None, false) => Arrangement::Split,
+            (Some(Arrangement::Single), _) | (None, true) => Arrangement::Single,
+            (Some(Arrangement::Split), false) | (None, false) => Arrangement::Split,
         };
         let seed = self.seed.unwrap_or(scenario.run.seed);
-        let clock = if self.lockstep {
-            Clock::Lockstep
+        let pacing = if self.lockstep {
+            Pacing::Lockstep
         } else {
             if !(self.time_scale.is_finite() && self.time_scale > 0.0) {
                 return Err(SimError::Usage(format!(
@@ -173,18 +172,19 @@ impl SimArgs {
                     self.time_scale
                 )));
             }
-            Clock::Realtime {
-                time_scale: self.time_scale,
-            }
+            Pacing::Realtime
         };
-        let mut serve = ServeConfig::for_scenario(&scenario, clock, seed);
+        let mut serve = ServeConfig::for_scenario(&scenario, pacing, seed);
+        if pacing == Pacing::Realtime {
+            serve.time_scale = self.time_scale;
+        }
         if let Some(spec) = &self.faults {
             let mut faults: FaultConfig = serve.faults.clone();
             faults.apply_spec(spec)?;
             serve.fault_seed = faults.effective_seed(seed);
             serve.faults = faults;
         }
-        serve.bus_timing = matches!(clock, Clock::Realtime { .. }) && self.bus_timing;
+        serve.bus_timing = pacing == Pacing::Realtime && self.bus_timing;
         serve.bus_baud = self.baud;
         if self.baud == 0 {
             return Err(SimError::Usage("--baud must be positive".to_owned()));
@@ -238,10 +238,8 @@ pub fn run_sim_with(
     let board = VirtualBoard::new(&plan.scenario, plan.arrangement, plan.seed)?;
     let mut sim = serve::start_pty(board, &plan.serve, &plan.links)?;
 
-    let (clock, time_scale) = match plan.serve.clock {
-        Clock::Lockstep => ("lockstep", None),
-        Clock::Realtime { time_scale } => ("realtime", Some(time_scale)),
-    };
+    let clock = plan.serve.pacing.as_str();
+    let time_scale = (plan.serve.pacing == Pacing::Realtime).then_some(plan.serve.time_scale);
     let ports = sim.ports().clone();
     let print = |out: &mut dyn Write| -> std::io::Result<()> {
         writeln!(out, "scenario: {}", plan.scenario.name)?;

@@ -18,12 +18,13 @@ use landing_gear::bench::{run_bench, BenchCommand, BenchError};
 use landing_gear::bus::{BusError, DxlMaster, MasterConfig};
 use landing_gear::health::LinkHealth;
 use landing_gear::transport::open_serial;
-use landing_gear_hil::board::{Arrangement, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::faults::FaultConfig;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_pty, Clock, PtyLinks, ServeConfig, SimHandle};
+use landing_gear_hil::serve::{start_pty, PtyLinks, ServeConfig, SimHandle};
 use landing_gear_protocol::ax18::{reg, Register};
 use landing_gear_protocol::dxl::ErrorBits;
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 type Sim = SimHandle<VirtualBoard>;
 
@@ -41,7 +42,8 @@ fn sim(faults: &str) -> Sim {
     let mut f = FaultConfig::default();
     f.apply_spec(faults).unwrap();
     let cfg = ServeConfig {
-        clock: Clock::Realtime { time_scale: 1.0 },
+        pacing: Pacing::Realtime,
+        time_scale: 1.0,
         bus_timing: true,
         faults: f,
         fault_seed: 42,

@@ -101,7 +101,7 @@ async fn start_up_checks_pass_against_the_emulated_servos() {
 #[tokio::test(start_paused = true)]
 async fn goals_written_in_one_sync_write_land_in_every_servo() {
     let (mut m, _) = master();
-    // Landing-pose ticks (CONVENTIONS.md): left hip 819, left knee 205, right hip 205, right
+    // Landing-pose ticks (docs/CONVENTIONS.md): left hip 819, left knee 205, right hip 205, right
     // knee 819; one left knee asks for 40 (below its CW limit 51) and is clamped.
     let mut goals = [819, 205, 205, 819, 819, 205, 205, 819];
     goals[servo_index(2, 1)] = 40;

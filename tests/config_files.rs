@@ -5,7 +5,8 @@
 
 use std::path::{Path, PathBuf};
 
-use landing_gear::config::{Arrangement, ConfigError, DaemonConfig};
+use landing_gear::config::{ConfigError, DaemonConfig};
+use landing_gear_protocol::link::Arrangement;
 
 fn config_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

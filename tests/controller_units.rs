@@ -1,5 +1,5 @@
 //! Unit tests of the controller's building blocks against hand-computed values: kinematics
-//! (eq. 3.51-3.54, 4.7, CONVENTIONS.md poses), the Kalman filter (TKJ library), the low-pass
+//! (eq. 3.51-3.54, 4.7, docs/CONVENTIONS.md poses), the Kalman filter (TKJ library), the low-pass
 //! filters (eq. 4.6), the attitude laws (eq. 5.2, 5.9, 2.35), the safety clamp and the config.
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
@@ -65,7 +65,7 @@ fn landing_pose_is_upper_link_horizontal_lower_vertical_for_both_geometries() {
                 close(h, sh, 1e-12) && close(k, sk, 1e-12),
                 "{leg:?}: {h} {k}"
             );
-            // CONVENTIONS.md: left hip 819, left knee 205, right hip 205, right knee 819.
+            // docs/CONVENTIONS.md: left hip 819, left knee 205, right hip 205, right knee 819.
             let want = if x < 0.0 { [819, 205] } else { [205, 819] };
             assert_eq!(g.ik_ticks(leg, x, y).unwrap(), want, "{leg:?}");
         }

@@ -143,8 +143,13 @@ fn land_one(class: &Class, scenario: &str, law: AttitudeLaw, seed: u64) -> (Land
 #[test]
 #[ignore = "a few minutes in release: cargo test --release --test fault_campaign -- --ignored"]
 fn fault_campaign() {
+    // LG_CAMPAIGN_CLASS=name runs one class (for development; CI runs them all).
+    let only = std::env::var("LG_CAMPAIGN_CLASS").ok();
     let mut jobs = Vec::new();
-    for (c, _) in CLASSES.iter().enumerate() {
+    for (c, class) in CLASSES.iter().enumerate() {
+        if only.as_deref().is_some_and(|o| o != class.name) {
+            continue;
+        }
         for scenario in SCENARIOS {
             for (name, law) in CONTROLLERS {
                 for seed in SEEDS {
@@ -263,6 +268,8 @@ fn fault_campaign() {
     for f in &failures {
         println!("FAIL {f}");
     }
-    assert!(rows.len() >= 300, "{} landings", rows.len());
+    if only.is_none() {
+        assert!(rows.len() >= 300, "{} landings", rows.len());
+    }
     assert!(failures.is_empty(), "{} failures", failures.len());
 }

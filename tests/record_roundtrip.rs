@@ -252,16 +252,39 @@ fn every_message_type_validates_against_its_schema() {
         .as_array()
         .unwrap()
         .clone();
-    for st in [
-        landing_gear::record::Stage::Flight,
-        landing_gear::record::Stage::Armed,
-        landing_gear::record::Stage::Touchdown,
-        landing_gear::record::Stage::Leveling,
-        landing_gear::record::Stage::Locked,
+    // The recorded stage is the controller's own type, under its own variant names.
+    for (st, name) in [
+        (landing_gear::controller::Stage::Flight, "flight"),
+        (landing_gear::controller::Stage::Approach, "approach"),
+        (landing_gear::controller::Stage::Landing1, "landing1"),
+        (landing_gear::controller::Stage::Landing2, "landing2"),
+        (landing_gear::controller::Stage::Locked, "locked"),
     ] {
-        assert!(stage_names.contains(&serde_json::to_value(st).unwrap()));
+        let state = ControllerState {
+            stage: st,
+            ..ControllerState::default()
+        };
+        let json = serde_json::to_value(state).unwrap();
+        assert_eq!(json["stage"], name);
+        assert!(stage_names.contains(&json["stage"]));
+        let back: ControllerState = serde_json::from_value(json).unwrap();
+        assert_eq!(back.stage, st);
     }
     assert_eq!(stage_names.len(), 5);
+    // Recordings written before the recorder used the controller's names still read.
+    for (old, st) in [
+        ("armed", landing_gear::controller::Stage::Approach),
+        ("touchdown", landing_gear::controller::Stage::Landing1),
+        ("leveling", landing_gear::controller::Stage::Landing2),
+    ] {
+        let mut json = serde_json::to_value(ControllerState::default()).unwrap();
+        json["stage"] = Value::from(old);
+        let back: ControllerState = serde_json::from_value(json).unwrap();
+        assert_eq!(back.stage, st);
+    }
+    let mut json = serde_json::to_value(ControllerState::default()).unwrap();
+    json["stage"] = Value::from("hovering");
+    assert!(serde_json::from_value::<ControllerState>(json).is_err());
     let kinds = Event::schema()["properties"]["kind"]["enum"]
         .as_array()
         .unwrap()

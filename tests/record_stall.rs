@@ -18,7 +18,7 @@ use landing_gear::bus::{BusEvent, BusTap, Direction, PositionReadout, Reply};
 use landing_gear::config::{DaemonConfig, SERVO_COUNT};
 use landing_gear::controller::{Controller, Event as ControllerEvent, Leg, Measurements, Output};
 use landing_gear::cycle::{FaultCounts, HoldCauses, ServoFault};
-use landing_gear::daemon::{CycleReport, DaemonEvent, Observer, Pacing};
+use landing_gear::daemon::{CycleReport, DaemonEvent, Observer};
 use landing_gear::health::HealthSnapshot;
 use landing_gear::record::{
     schema, DaemonRecorder, Event, EventKind, LinkHealth, RecordMessage, RecorderOptions, TestInfo,
@@ -27,6 +27,7 @@ use landing_gear::record::{
 use landing_gear::safety::ClampedGoals;
 use landing_gear::telemetry_client::SensorSample;
 use landing_gear_protocol::dxl::ErrorBits;
+use landing_gear_protocol::link::Pacing;
 use landing_gear_protocol::telemetry::SensorFrame;
 
 // ---------------------------------------------------------------- per-thread allocation count

@@ -7,17 +7,19 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use landing_gear_hil::board::{Arrangement, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_pty, Clock, PtyLinks, ServeConfig};
+use landing_gear_hil::serve::{start_pty, PtyLinks, ServeConfig};
 use landing_gear_protocol::ax18::reg;
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 #[test]
 fn run_lands_on_the_simulator_and_stops_cleanly_on_sigterm() {
     let scenario = Scenario::builtin("flat").unwrap();
     let board = VirtualBoard::new(&scenario, Arrangement::Split, 1).unwrap();
     let cfg = ServeConfig {
-        clock: Clock::Realtime { time_scale: 1.0 },
+        pacing: Pacing::Realtime,
+        time_scale: 1.0,
         bus_timing: true,
         ..ServeConfig::default()
     };

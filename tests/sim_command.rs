@@ -6,8 +6,7 @@ use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
 use landing_gear::sim::{run_sim_with, SimArgs, SimError};
-use landing_gear_hil::board::Arrangement;
-use landing_gear_hil::serve::Clock;
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 #[derive(Parser)]
 struct Cli {
@@ -33,7 +32,8 @@ fn defaults_are_slope20_split_realtime_without_bus_timing() {
     let plan = args(&[]).plan().unwrap();
     assert_eq!(plan.scenario.name, "slope20");
     assert_eq!(plan.arrangement, Arrangement::Split);
-    assert_eq!(plan.serve.clock, Clock::Realtime { time_scale: 1.0 });
+    assert_eq!(plan.serve.pacing, Pacing::Realtime);
+    assert_eq!(plan.serve.time_scale, 1.0);
     assert!(!plan.serve.bus_timing);
     assert_eq!(plan.seed, plan.scenario.run.seed);
     assert_eq!(
@@ -64,17 +64,27 @@ fn options_resolve_into_the_plan() {
     assert_eq!(plan.serve.faults.silent[0].id, 3);
     assert!(plan.serve.bus_timing);
     assert_eq!(plan.serve.bus_baud, 57600);
-    assert_eq!(plan.serve.clock, Clock::Realtime { time_scale: 2.0 });
+    assert_eq!(plan.serve.pacing, Pacing::Realtime);
+    assert_eq!(plan.serve.time_scale, 2.0);
     // Lockstep never times the bus, whatever was asked.
     let plan = args(&["--lockstep", "--bus-timing", "--duration", "0"])
         .plan()
         .unwrap();
-    assert_eq!(plan.serve.clock, Clock::Lockstep);
+    assert_eq!(plan.serve.pacing, Pacing::Lockstep);
     assert!(!plan.serve.bus_timing);
     assert_eq!(plan.serve.end_us, None);
     // --single-link selects the single arrangement.
     let plan = args(&["--single-link", "/tmp/x"]).plan().unwrap();
-    assert_eq!(plan.arrangement, Arrangement::SingleLink);
+    assert_eq!(plan.arrangement, Arrangement::Single);
+    // --arrangement takes the protocol crate's lowercase names.
+    let plan = args(&["--arrangement", "single"]).plan().unwrap();
+    assert_eq!(plan.arrangement, Arrangement::Single);
+    let plan = args(&["--arrangement", "split"]).plan().unwrap();
+    assert_eq!(plan.arrangement, Arrangement::Split);
+    assert!(Cli::try_parse_from(["sim", "--arrangement", "Single"]).is_err());
+    assert!(args(&["--arrangement", "split", "--single-link", "/tmp/x"])
+        .plan()
+        .is_err());
     assert!(Cli::try_parse_from(["sim", "--single-link", "/a", "--bus-link", "/b"]).is_err());
     assert!(Cli::try_parse_from(["sim", "--lockstep", "--realtime"]).is_err());
 }

@@ -128,15 +128,16 @@ fn robotis_python_sdk_drives_the_simulated_servos() {
 /// a PING answered with the e-manual's status packet, then close, reopen and ask again.
 #[tokio::test]
 async fn tokio_serial_client_opens_and_reopens_the_bus_pty() {
-    use landing_gear_hil::board::{Arrangement, VirtualBoard};
+    use landing_gear_hil::board::VirtualBoard;
     use landing_gear_hil::scenario::Scenario;
-    use landing_gear_hil::serve::{start_pty, Clock, PtyLinks, ServeConfig};
+    use landing_gear_hil::serve::{start_pty, PtyLinks, ServeConfig};
+    use landing_gear_protocol::link::{Arrangement, Pacing};
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     use tokio_serial::SerialPortBuilderExt;
 
     let scenario = Scenario::builtin("flat").unwrap();
     let board = VirtualBoard::new(&scenario, Arrangement::Split, 1).unwrap();
-    let config = ServeConfig::for_scenario(&scenario, Clock::Lockstep, 1);
+    let config = ServeConfig::for_scenario(&scenario, Pacing::Lockstep, 1);
     let sim = start_pty(board, &config, &PtyLinks::default()).unwrap();
     let bus = sim
         .ports()

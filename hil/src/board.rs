@@ -4,8 +4,8 @@
 //! No threads, no I/O, no clock reads: bytes go in through [`VirtualBoard::handle_host_bytes`] and
 //! [`VirtualBoard::handle_bus_bytes`], come out of [`VirtualBoard::poll_host_transmit`] and
 //! [`VirtualBoard::poll_bus_transmit`], and simulated time moves only through
-//! [`VirtualBoard::advance_to`] (real-time clock, driven by the I/O layer) or, in
-//! [`ClockMode::Lockstep`], through the host's heartbeats.
+//! [`VirtualBoard::advance_to`] ([`Pacing::Realtime`], driven by the I/O layer) or, in
+//! [`Pacing::Lockstep`], through the host's heartbeats.
 //!
 //! # Time
 //!
@@ -25,13 +25,14 @@
 //! # Arrangements
 //!
 //! [`Arrangement::Split`]: Dynamixel bytes on their own link ([`VirtualBoard::handle_bus_bytes`] /
-//! [`VirtualBoard::poll_bus_transmit`]). [`Arrangement::SingleLink`]: they travel inside
+//! [`VirtualBoard::poll_bus_transmit`]). [`Arrangement::Single`]: they travel inside
 //! `ToBus` / `FromBus` telemetry frames, one `FromBus` frame per status packet.
 
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use landing_gear_protocol::telemetry::{
     self, board as board_consts, BoardFlags, BoardMessage, BoardStatus, BusChunk, HostDecoder,
     HostMessage, LedMode, SensorFrame, MAX_WIRE_FRAME_LEN,
@@ -50,26 +51,6 @@ const HOST_TX_CAPACITY: usize = 64 * 1024;
 const BUS_INTER_BYTE_TIMEOUT_US: u64 = 100_000;
 /// Random stream of the telemetry-loss hook (the sensors use streams 1..=6).
 const STREAM_TELEMETRY_LOSS: u64 = 100;
-
-/// How the host reaches the board's two buses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Arrangement {
-    /// Two links: the Dynamixel bus (U2D2 / USB2Dynamixel) and the board's telemetry port.
-    #[default]
-    Split,
-    /// One link: telemetry, with the Dynamixel bytes passed through in `ToBus`/`FromBus` frames.
-    SingleLink,
-}
-
-/// Who moves simulated time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum ClockMode {
-    /// The I/O layer calls [`VirtualBoard::advance_to`] with wall-clock time.
-    #[default]
-    Realtime,
-    /// Time advances only when a host heartbeat asks for it.
-    Lockstep,
-}
 
 /// Errors building a virtual board.
 #[derive(Debug, thiserror::Error)]
@@ -121,7 +102,7 @@ pub struct VirtualBoard {
     sensors: SensorSuite,
     tof_offset_body: Vector3<f64>,
     arrangement: Arrangement,
-    clock_mode: ClockMode,
+    pacing: Pacing,
     host_decoder: HostDecoder,
     host_tx: Vec<u8>,
     /// Simulated time, us.
@@ -150,7 +131,8 @@ pub struct VirtualBoard {
 impl VirtualBoard {
     /// A board for `scenario` (plant, terrain, rig, initial state, sensor settings), powered up at
     /// time 0 with the prototype's servo EEPROM (IDs 1..=8, App. C angle limits), torque off,
-    /// streaming at the default rate, in real-time clock mode. `seed` drives every random source.
+    /// streaming at the default rate, paced in real time ([`Pacing::Realtime`]). `seed` drives
+    /// every random source.
     pub fn new(
         scenario: &Scenario,
         arrangement: Arrangement,
@@ -194,7 +176,7 @@ impl VirtualBoard {
             sensors,
             tof_offset_body,
             arrangement,
-            clock_mode: ClockMode::Realtime,
+            pacing: Pacing::Realtime,
             host_decoder: HostDecoder::new(),
             host_tx: Vec::with_capacity(HOST_TX_CAPACITY),
             now_us: 0,
@@ -223,9 +205,9 @@ impl VirtualBoard {
         Ok(board)
     }
 
-    /// Bytes from the host on the telemetry link (the single link in [`Arrangement::SingleLink`]).
+    /// Bytes from the host on the telemetry link (the single link in [`Arrangement::Single`]).
     pub fn handle_host_bytes(&mut self, bytes: &[u8]) {
-        if !self.present && self.clock_mode != ClockMode::Lockstep {
+        if !self.present && self.pacing != Pacing::Lockstep {
             return;
         }
         // The decoder holds DECODER_BUFFER_LEN bytes between polls.
@@ -264,7 +246,7 @@ impl VirtualBoard {
             HostMessage::Heartbeat { until_us, .. } => {
                 self.counters.heartbeats += 1;
                 self.last_heartbeat_us = Some(self.now_us);
-                if self.clock_mode == ClockMode::Lockstep {
+                if self.pacing == Pacing::Lockstep {
                     let target = self.sensors.clock.unwrap_near(until_us, self.now_us);
                     if target > self.now_us {
                         self.advance_to(target);
@@ -275,7 +257,7 @@ impl VirtualBoard {
             }
             HostMessage::RequestStatus => self.send_status(),
             HostMessage::ToBus(chunk) => match self.arrangement {
-                Arrangement::SingleLink => {
+                Arrangement::Single => {
                     self.feed_bus(chunk.as_slice());
                     self.forward_bus_replies();
                 }
@@ -331,7 +313,7 @@ impl VirtualBoard {
 
     /// Appends the next status packet for the Dynamixel link to `out` and returns the replying
     /// servo's Return Delay Time (us), so an I/O layer with bus timing can hold it back; `None`
-    /// when no reply is pending (always in [`Arrangement::SingleLink`]).
+    /// when no reply is pending (always in [`Arrangement::Single`]).
     pub fn poll_bus_transmit(&mut self, out: &mut Vec<u8>) -> Option<u32> {
         if self.arrangement != Arrangement::Split {
             return None;
@@ -480,7 +462,7 @@ impl VirtualBoard {
         if expired {
             f |= BoardFlags::WATCHDOG_EXPIRED;
         }
-        if self.arrangement == Arrangement::SingleLink {
+        if self.arrangement == Arrangement::Single {
             f |= BoardFlags::BUS_PASSTHROUGH;
         }
         BoardFlags(f)
@@ -531,14 +513,15 @@ impl VirtualBoard {
         self.stream_rate_hz
     }
 
-    /// Who moves time.
-    pub fn clock_mode(&self) -> ClockMode {
-        self.clock_mode
+    /// Who moves time: the I/O layer ([`Pacing::Realtime`], through
+    /// [`advance_to`](Self::advance_to)) or the host's heartbeats ([`Pacing::Lockstep`]).
+    pub fn pacing(&self) -> Pacing {
+        self.pacing
     }
 
-    /// Switches the clock mode.
-    pub fn set_clock_mode(&mut self, mode: ClockMode) {
-        self.clock_mode = mode;
+    /// Switches who moves time.
+    pub fn set_pacing(&mut self, pacing: Pacing) {
+        self.pacing = pacing;
     }
 
     /// True when, in lockstep, a heartbeat advanced the board and the frames it produced have not

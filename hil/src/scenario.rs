@@ -533,9 +533,12 @@ impl Scenario {
             RigKind::Thrust => self.rig.descent_rate.unwrap_or(-0.1),
         });
         let joint_angles = match i.pose {
-            Pose::Flight => {
-                kinematics::flight_pose(params.legs.upper_length, params.legs.lower_length)
-            }
+            // The firmware commands its flight pose through the angle-limit clamp, so the legs
+            // of a gear in flight sit inside the servos' limits (a hip's pose lies beyond them).
+            Pose::Flight => clamp_to_prototype_limits(kinematics::flight_pose(
+                params.legs.upper_length,
+                params.legs.lower_length,
+            )),
             Pose::Landing => kinematics::landing_pose(),
         };
         InitialState {
@@ -563,4 +566,16 @@ impl Scenario {
         let initial = self.initial_state(&params, &terrain);
         Plant::new(&params, terrain, self.rig(&params), &initial).map_err(wrap)
     }
+}
+
+/// Each joint angle inside the prototype servos' CW..CCW angle limits.
+fn clamp_to_prototype_limits(mut pose: [[f64; 2]; 4]) -> [[f64; 2]; 4] {
+    use landing_gear_protocol::ax18::units::ticks_to_rad;
+    for (leg, q) in pose.iter_mut().enumerate() {
+        for (joint, a) in q.iter_mut().enumerate() {
+            let (cw, ccw) = crate::servo::PROTOTYPE_ANGLE_LIMITS[leg][joint];
+            *a = a.clamp(ticks_to_rad(cw), ticks_to_rad(ccw));
+        }
+    }
+    pose
 }

@@ -2,9 +2,10 @@
 //! both arrangements, LED and fault hooks.
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
-use landing_gear_hil::board::{Arrangement, ClockMode, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
 use landing_gear_protocol::dxl::{InstructionPacket, StatusDecoder};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use landing_gear_protocol::telemetry::{
     encode_host_to_vec, BoardDecoder, BoardFlags, BoardMessage, BusChunk, HostMessage, LedMode,
     SensorFrame,
@@ -50,8 +51,8 @@ fn heartbeat(tick: u32, until_us: u32) -> HostMessage {
 #[test]
 fn a_lockstep_heartbeat_yields_exactly_one_frame_stamped_until_us() {
     let mut b = board(Arrangement::Split);
-    b.set_clock_mode(ClockMode::Lockstep);
-    assert_eq!(b.clock_mode(), ClockMode::Lockstep);
+    b.set_pacing(Pacing::Lockstep);
+    assert_eq!(b.pacing(), Pacing::Lockstep);
     send(&mut b, HostMessage::SetStreamRate(100));
     assert!(received(&mut b).is_empty(), "time does not move by itself");
     let mut last_seq = None;
@@ -101,7 +102,7 @@ fn status_frames_come_every_second_and_on_request() {
 
 #[test]
 fn single_link_carries_a_ping_through_to_bus_and_from_bus() {
-    let mut b = board(Arrangement::SingleLink);
+    let mut b = board(Arrangement::Single);
     let ping = InstructionPacket::ping(3).unwrap().to_vec().unwrap();
     let (chunk, _) = BusChunk::from_slice(&ping);
     send(&mut b, HostMessage::ToBus(chunk));

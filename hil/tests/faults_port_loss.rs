@@ -13,9 +13,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use landing_gear_hil::faults::FaultConfig;
-use landing_gear_hil::serve::{
-    start_memory, start_pty, Clock, MemoryLink, PtyLinks, ServeConfig, Wiring,
-};
+use landing_gear_hil::serve::{start_memory, start_pty, MemoryLink, PtyLinks, ServeConfig};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use nix::poll::{PollFd, PollFlags, PollTimeout};
 use serve_support::{ScriptBoard, HEARTBEAT, PERIOD_US, REQUEST_LEN};
 
@@ -23,7 +22,7 @@ const WAIT: Duration = Duration::from_secs(5);
 
 fn config(spec: &str) -> ServeConfig {
     ServeConfig {
-        clock: Clock::Lockstep,
+        pacing: Pacing::Lockstep,
         faults: FaultConfig::from_spec(spec).unwrap(),
         ..ServeConfig::default()
     }
@@ -93,7 +92,7 @@ fn pty_bus_link_closes_at_the_simulated_time_and_telemetry_goes_on() {
         ..PtyLinks::default()
     };
     let sim = start_pty(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &config("port_loss=bus@20ms"),
         &links,
     )
@@ -157,7 +156,7 @@ fn pty_bus_link_closes_at_the_simulated_time_and_telemetry_goes_on() {
 fn pty_telemetry_link_loss_keeps_the_bus_serving() {
     // Lost with the first heartbeat (5 ms): its frame never comes, and the bus link stays.
     let sim = start_pty(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &config("port_loss=telemetry@5ms"),
         &PtyLinks::default(),
     )
@@ -190,7 +189,7 @@ fn read_exact(link: &mut MemoryLink, n: usize) -> Vec<u8> {
 #[test]
 fn memory_bus_link_loss_reads_end_of_file_and_fails_writes() {
     let (sim, mut host) = start_memory(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &config("port_loss=bus@10ms"),
     )
     .unwrap();
@@ -221,7 +220,7 @@ fn memory_bus_link_loss_reads_end_of_file_and_fails_writes() {
 #[test]
 fn memory_single_link_loss_discards_what_the_host_has_not_read() {
     let (sim, mut host) = start_memory(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &config("port_loss=single@15ms"),
     )
     .unwrap();
@@ -243,7 +242,7 @@ fn memory_single_link_loss_discards_what_the_host_has_not_read() {
 #[test]
 fn a_port_loss_for_a_link_the_arrangement_lacks_is_ignored() {
     let (_sim, mut host) = start_memory(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &config("port_loss=bus@0s"),
     )
     .unwrap();

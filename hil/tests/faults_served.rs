@@ -8,14 +8,15 @@ use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
 use landing_gear_hil::faults::{BoardFaultAction, FaultConfig};
-use landing_gear_hil::serve::{start_memory, Clock, MemoryLink, ServeConfig, SimHandle, Wiring};
+use landing_gear_hil::serve::{start_memory, MemoryLink, ServeConfig, SimHandle};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use serve_support::{ScriptBoard, HEARTBEAT, PERIOD_US};
 
 const WAIT: Duration = Duration::from_secs(5);
 
 fn config(spec: &str) -> ServeConfig {
     ServeConfig {
-        clock: Clock::Lockstep,
+        pacing: Pacing::Lockstep,
         faults: FaultConfig::from_spec(spec).unwrap(),
         fault_seed: 1,
         ..ServeConfig::default()
@@ -39,7 +40,8 @@ fn until(what: &str, mut cond: impl FnMut() -> bool) {
 
 #[test]
 fn echoing_adapter_returns_the_hosts_bytes_before_the_reply() {
-    let (_sim, mut host) = start_memory(ScriptBoard::new(Wiring::Split), &config("echo")).unwrap();
+    let (_sim, mut host) =
+        start_memory(ScriptBoard::new(Arrangement::Split), &config("echo")).unwrap();
     let bus = host.bus.as_mut().unwrap();
     let request = [0xFF, 0xFF, 0x01, 0x02];
     bus.write_all(&request).unwrap();
@@ -54,7 +56,8 @@ fn echoing_adapter_returns_the_hosts_bytes_before_the_reply() {
 
 #[test]
 fn drop_everything_means_the_board_hears_nothing() {
-    let (sim, mut host) = start_memory(ScriptBoard::new(Wiring::Split), &config("drop=1")).unwrap();
+    let (sim, mut host) =
+        start_memory(ScriptBoard::new(Arrangement::Split), &config("drop=1")).unwrap();
     host.bus.as_mut().unwrap().write_all(&[1; 400]).unwrap();
     host.telemetry
         .as_mut()
@@ -74,7 +77,7 @@ fn drop_everything_means_the_board_hears_nothing() {
 #[test]
 fn corrupt_everything_alters_every_byte_the_board_receives() {
     let (sim, mut host) =
-        start_memory(ScriptBoard::new(Wiring::Split), &config("corrupt=1")).unwrap();
+        start_memory(ScriptBoard::new(Arrangement::Split), &config("corrupt=1")).unwrap();
     let sent: Vec<u8> = (0..=255).collect();
     host.bus.as_mut().unwrap().write_all(&sent).unwrap();
     until("the board to receive", || {
@@ -90,7 +93,7 @@ fn corrupt_everything_alters_every_byte_the_board_receives() {
 fn seeded_wire_faults_are_reproducible() {
     let run = || {
         let (sim, mut host) = start_memory(
-            ScriptBoard::new(Wiring::Split),
+            ScriptBoard::new(Arrangement::Split),
             &config("drop=0.2,corrupt=0.2"),
         )
         .unwrap();
@@ -115,7 +118,7 @@ fn seeded_wire_faults_are_reproducible() {
 #[test]
 fn latency_delays_what_the_board_sends() {
     let (_sim, mut host) = start_memory(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &config("latency_us=40000"),
     )
     .unwrap();
@@ -142,7 +145,7 @@ fn heartbeats(sim: &SimHandle<ScriptBoard>, link: &mut MemoryLink, n: u64) {
 fn board_faults_reach_the_board_at_their_simulated_times() {
     let spec = "silent=3@10ms,overload=5+7@15ms,telemetry_loss=0.5,board_flap=20ms/10ms";
     let (sim, mut host) =
-        start_memory(ScriptBoard::new(Wiring::SingleLink), &config(spec)).unwrap();
+        start_memory(ScriptBoard::new(Arrangement::Single), &config(spec)).unwrap();
     let link = host.single.as_mut().unwrap();
     heartbeats(&sim, link, 13); // 0 .. 65 ms
     use BoardFaultAction::*;
@@ -183,7 +186,7 @@ fn board_faults_reach_the_board_at_their_simulated_times() {
 #[test]
 fn an_absent_board_sends_nothing_until_it_returns() {
     let (sim, mut host) = start_memory(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &config("board_flap=20ms/10ms"),
     )
     .unwrap();

@@ -1,5 +1,5 @@
 //! The plant's forward kinematics against the firmware inverse kinematics of App. C, written out
-//! here from CONVENTIONS.md (the controller is not imported).
+//! here from docs/CONVENTIONS.md (the controller is not imported).
 #![allow(clippy::unwrap_used, clippy::print_stdout)]
 
 use std::f64::consts::PI;

@@ -6,10 +6,11 @@
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
-use landing_gear_hil::board::{Arrangement, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::faults::FaultConfig;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_memory, Clock, MemoryLink, ServeConfig, SimHandle};
+use landing_gear_hil::serve::{start_memory, MemoryLink, ServeConfig, SimHandle};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use landing_gear_protocol::telemetry::{
     encode_host_to_vec, BoardDecoder, BoardMessage, BusChunk, HostMessage,
 };
@@ -26,7 +27,7 @@ fn ping(id: u8) -> [u8; 6] {
 fn board(arrangement: Arrangement) -> (VirtualBoard, ServeConfig) {
     let scenario = Scenario::builtin("flat").unwrap();
     let board = VirtualBoard::new(&scenario, arrangement, 7).unwrap();
-    let mut config = ServeConfig::for_scenario(&scenario, Clock::Lockstep, 7);
+    let mut config = ServeConfig::for_scenario(&scenario, Pacing::Lockstep, 7);
     config.end_us = None;
     (board, config)
 }
@@ -138,7 +139,7 @@ fn bus_answers_a_ping_with_the_manuals_status_packet() {
 
 #[test]
 fn single_link_carries_the_bus_inside_telemetry_frames() {
-    let (b, config) = board(Arrangement::SingleLink);
+    let (b, config) = board(Arrangement::Single);
     let (_sim, mut host) = start_memory(b, &config).unwrap();
     let link = host.single.as_mut().unwrap();
     let (chunk, _) = BusChunk::from_slice(&PING_1);
@@ -154,7 +155,7 @@ fn single_link_carries_the_bus_inside_telemetry_frames() {
 #[test]
 fn realtime_board_streams_without_heartbeats() {
     let (b, mut config) = board(Arrangement::Split);
-    config.clock = Clock::Realtime { time_scale: 1.0 };
+    config.pacing = Pacing::Realtime;
     let (sim, mut host) = start_memory(b, &config).unwrap();
     let mut dec = BoardDecoder::new();
     let mut frames = 0;

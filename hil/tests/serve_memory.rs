@@ -7,14 +7,15 @@ mod serve_support;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
-use landing_gear_hil::serve::{start_memory, Clock, MemoryLink, ServeConfig, SimExit, Wiring};
+use landing_gear_hil::serve::{start_memory, MemoryLink, ServeConfig, SimExit};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use serve_support::{ScriptBoard, HEARTBEAT, PERIOD_US, REQUEST_LEN, RETURN_DELAY_US};
 
 const WAIT: Duration = Duration::from_secs(5);
 
 fn lockstep() -> ServeConfig {
     ServeConfig {
-        clock: Clock::Lockstep,
+        pacing: Pacing::Lockstep,
         ..ServeConfig::default()
     }
 }
@@ -33,7 +34,7 @@ fn frame_time(frame: &[u8]) -> u64 {
 
 #[test]
 fn lockstep_time_moves_only_on_heartbeats() {
-    let (sim, mut host) = start_memory(ScriptBoard::new(Wiring::SingleLink), &lockstep()).unwrap();
+    let (sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Single), &lockstep()).unwrap();
     let link = host.single.as_mut().unwrap();
     // Idle: whatever the wall clock does, simulated time stays put.
     link.write_all(b"?").unwrap();
@@ -53,7 +54,7 @@ fn lockstep_run_ends_at_the_scenario_end() {
         end_us: Some(10 * PERIOD_US),
         ..lockstep()
     };
-    let (mut sim, mut host) = start_memory(ScriptBoard::new(Wiring::SingleLink), &config).unwrap();
+    let (mut sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Single), &config).unwrap();
     let link = host.single.as_mut().unwrap();
     for _ in 0..10 {
         link.write_all(&[HEARTBEAT]).unwrap();
@@ -69,14 +70,14 @@ fn lockstep_run_ends_at_the_scenario_end() {
 
 #[test]
 fn stop_ends_an_idle_lockstep_run_promptly() {
-    let (sim, _host) = start_memory(ScriptBoard::new(Wiring::Split), &lockstep()).unwrap();
+    let (sim, _host) = start_memory(ScriptBoard::new(Arrangement::Split), &lockstep()).unwrap();
     assert!(!sim.is_finished());
     assert_eq!(sim.shutdown().unwrap(), SimExit::Stopped);
 }
 
 #[test]
 fn split_wiring_keeps_bus_and_telemetry_apart() {
-    let (sim, mut host) = start_memory(ScriptBoard::new(Wiring::Split), &lockstep()).unwrap();
+    let (sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Split), &lockstep()).unwrap();
     assert!(host.single.is_none());
     let mut bus = host.bus.take().unwrap();
     let mut tel = host.telemetry.take().unwrap();
@@ -105,7 +106,7 @@ fn split_wiring_keeps_bus_and_telemetry_apart() {
 
 #[test]
 fn host_end_going_away_does_not_stop_the_simulator() {
-    let (sim, host) = start_memory(ScriptBoard::new(Wiring::Split), &lockstep()).unwrap();
+    let (sim, host) = start_memory(ScriptBoard::new(Arrangement::Split), &lockstep()).unwrap();
     drop(host);
     std::thread::sleep(Duration::from_millis(20));
     assert!(!sim.is_finished());
@@ -115,7 +116,7 @@ fn host_end_going_away_does_not_stop_the_simulator() {
 #[test]
 fn realtime_clock_advances_by_itself_and_ignores_heartbeats() {
     let config = ServeConfig::default();
-    let (sim, mut host) = start_memory(ScriptBoard::new(Wiring::SingleLink), &config).unwrap();
+    let (sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Single), &config).unwrap();
     assert!(!sim.with_board(|b| b.lockstep));
     let deadline = Instant::now() + WAIT;
     while sim.now_us() < 20_000 {
@@ -132,12 +133,13 @@ fn realtime_clock_advances_by_itself_and_ignores_heartbeats() {
 fn time_scale_runs_simulated_time_faster_than_the_wall() {
     // 2 s of simulated time at 1000x: far less than 2 s of wall time (one-sided bound).
     let config = ServeConfig {
-        clock: Clock::Realtime { time_scale: 1000.0 },
+        pacing: Pacing::Realtime,
+        time_scale: 1000.0,
         end_us: Some(2_000_000),
         ..ServeConfig::default()
     };
     let t0 = Instant::now();
-    let (mut sim, _host) = start_memory(ScriptBoard::new(Wiring::SingleLink), &config).unwrap();
+    let (mut sim, _host) = start_memory(ScriptBoard::new(Arrangement::Single), &config).unwrap();
     assert_eq!(sim.wait_timeout(WAIT).unwrap(), SimExit::ScenarioEnded);
     assert!(
         t0.elapsed() < Duration::from_millis(1500),
@@ -151,16 +153,17 @@ fn time_scale_runs_simulated_time_faster_than_the_wall() {
 fn invalid_time_scale_is_rejected() {
     for scale in [0.0, -1.0, f64::NAN] {
         let config = ServeConfig {
-            clock: Clock::Realtime { time_scale: scale },
+            pacing: Pacing::Realtime,
+            time_scale: scale,
             ..ServeConfig::default()
         };
-        assert!(start_memory(ScriptBoard::new(Wiring::SingleLink), &config).is_err());
+        assert!(start_memory(ScriptBoard::new(Arrangement::Single), &config).is_err());
     }
 }
 
 /// Time from writing a 4-byte request to the complete reply.
 fn round_trip(config: &ServeConfig) -> Duration {
-    let (_sim, mut host) = start_memory(ScriptBoard::new(Wiring::Split), config).unwrap();
+    let (_sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Split), config).unwrap();
     let bus = host.bus.as_mut().unwrap();
     let t0 = Instant::now();
     bus.write_all(&[0xFF, 0xFF, 0x01, 0x02]).unwrap();
@@ -195,7 +198,7 @@ fn bus_timing_delays_replies_by_transfer_time_and_return_delay() {
 #[test]
 fn bus_timing_is_off_in_lockstep() {
     let untimed = round_trip(&ServeConfig {
-        clock: Clock::Lockstep,
+        pacing: Pacing::Lockstep,
         bus_timing: true,
         bus_baud: 1200,
         ..ServeConfig::default()
@@ -239,7 +242,7 @@ fn memory_links_serve_the_async_transport_seam() {
         .enable_all()
         .build()
         .unwrap();
-    let (sim, mut host) = start_memory(ScriptBoard::new(Wiring::Split), &lockstep()).unwrap();
+    let (sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Split), &lockstep()).unwrap();
     let mut bus = host.bus.take().unwrap();
     let mut tel = host.telemetry.take().unwrap();
     rt.block_on(async {

@@ -11,7 +11,8 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use landing_gear_hil::serve::{start_pty, Clock, PtyLinks, ServeConfig, SimExit, Wiring};
+use landing_gear_hil::serve::{start_pty, PtyLinks, ServeConfig, SimExit};
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use nix::poll::{PollFd, PollFlags, PollTimeout};
 use serve_support::{ScriptBoard, HEARTBEAT, PERIOD_US, REQUEST_LEN};
 
@@ -60,7 +61,7 @@ const WAIT: Duration = Duration::from_secs(5);
 
 fn lockstep() -> ServeConfig {
     ServeConfig {
-        clock: Clock::Lockstep,
+        pacing: Pacing::Lockstep,
         ..ServeConfig::default()
     }
 }
@@ -68,7 +69,7 @@ fn lockstep() -> ServeConfig {
 #[test]
 fn slave_is_raw_binary_passes_unchanged_and_nothing_echoes() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -92,7 +93,7 @@ fn slave_is_raw_binary_passes_unchanged_and_nothing_echoes() {
 #[test]
 fn client_can_close_and_reopen() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -121,7 +122,7 @@ fn client_can_close_and_reopen() {
 #[test]
 fn two_clients_may_open_the_same_port() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -134,7 +135,7 @@ fn two_clients_may_open_the_same_port() {
 #[test]
 fn split_wiring_serves_bus_and_telemetry_separately() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -163,7 +164,7 @@ fn symlinks_are_made_and_removed_on_stop() {
     };
     // A stale link from a killed run is replaced.
     std::os::unix::fs::symlink("/nonexistent", dir.join("bus")).unwrap();
-    let sim = start_pty(ScriptBoard::new(Wiring::Split), &lockstep(), &links).unwrap();
+    let sim = start_pty(ScriptBoard::new(Arrangement::Split), &lockstep(), &links).unwrap();
     let bus = sim.ports().bus.clone().unwrap();
     assert_eq!(bus.link.as_deref(), Some(dir.join("bus").as_path()));
     assert_eq!(std::fs::read_link(dir.join("bus")).unwrap(), bus.path);
@@ -184,7 +185,7 @@ fn a_regular_file_in_the_way_of_a_link_is_an_error() {
         single: Some(file.clone()),
         ..PtyLinks::default()
     };
-    let err = start_pty(ScriptBoard::new(Wiring::SingleLink), &lockstep(), &links).unwrap_err();
+    let err = start_pty(ScriptBoard::new(Arrangement::Single), &lockstep(), &links).unwrap_err();
     assert!(
         err.to_string().contains(&file.display().to_string()),
         "{err}"
@@ -196,7 +197,7 @@ fn a_regular_file_in_the_way_of_a_link_is_an_error() {
 #[test]
 fn serialport_client_non_exclusive_works_and_reopens() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -239,7 +240,7 @@ fn pyserial_client_works_and_reopens() {
         return;
     }
     let sim = start_pty(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -273,7 +274,7 @@ print("ok")
 #[test]
 fn serialport_default_exclusive_client_releases_on_close() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::Split),
+        ScriptBoard::new(Arrangement::Split),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -305,7 +306,7 @@ nix::ioctl_read_bad!(tiocgexcl, nix::libc::TIOCGEXCL, nix::libc::c_int);
 #[test]
 fn exclusive_flag_left_by_a_dead_client_is_cleared() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &lockstep(),
         &PtyLinks::default(),
     )
@@ -342,7 +343,7 @@ fn queued(f: &File) -> i32 {
 #[test]
 fn bytes_nobody_reads_are_discarded_not_kept_for_a_later_client() {
     let sim = start_pty(
-        ScriptBoard::new(Wiring::SingleLink),
+        ScriptBoard::new(Arrangement::Single),
         &lockstep(),
         &PtyLinks::default(),
     )

@@ -8,12 +8,13 @@
 use std::io::{ErrorKind, Read, Write};
 use std::time::{Duration, Instant};
 
-use landing_gear_hil::board::{Arrangement, ClockMode, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_memory, Clock, ServeConfig};
+use landing_gear_hil::serve::{start_memory, ServeConfig};
 use landing_gear_hil::servo::{ServoBus, ServoParams};
 use landing_gear_protocol::ax18::units;
 use landing_gear_protocol::dxl::checksum;
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use landing_gear_protocol::telemetry::{encode_host_to_vec, HostMessage};
 
 /// PING to ID 1 and its answer (e-manual Protocol 1.0 example).
@@ -198,7 +199,7 @@ fn heartbeat(board: &mut VirtualBoard, tick: u32, until_us: u32) {
 #[test]
 fn in_lockstep_only_heartbeats_move_the_gap_that_unsticks_a_servo() {
     let mut b = board();
-    b.set_clock_mode(ClockMode::Lockstep);
+    b.set_pacing(Pacing::Lockstep);
     heartbeat(&mut b, 1, 10_000);
     assert!(bus_replies(&mut b, &ping_with_len(0xFF)).is_empty());
     // Board time stands still between heartbeats, however many requests come.
@@ -215,7 +216,7 @@ fn in_lockstep_only_heartbeats_move_the_gap_that_unsticks_a_servo() {
 #[test]
 fn served_in_lockstep_wall_clock_time_does_not_unstick_a_servo() {
     let config = ServeConfig {
-        clock: Clock::Lockstep,
+        pacing: Pacing::Lockstep,
         ..ServeConfig::default()
     };
     let (sim, mut host) = start_memory(board(), &config).unwrap();

@@ -5,12 +5,13 @@
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-use landing_gear_hil::board::{Arrangement, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_memory, Clock, ServeConfig};
+use landing_gear_hil::serve::{start_memory, ServeConfig};
 use landing_gear_hil::servo::{GoalWatch, ServoBus, ServoParams, SERVO_COUNT};
 use landing_gear_protocol::ax18::{reg, units};
 use landing_gear_protocol::dxl::checksum;
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 fn landing_pose() -> [[f64; 2]; 4] {
     let t = |ticks: u16| units::ticks_to_rad(ticks);
@@ -172,7 +173,7 @@ fn goal_watch_is_readable_through_the_sim_handle() {
     let scenario = Scenario::builtin("flat").unwrap();
     let board = VirtualBoard::new(&scenario, Arrangement::Split, 1).unwrap();
     let config = ServeConfig {
-        clock: Clock::Lockstep,
+        pacing: Pacing::Lockstep,
         ..ServeConfig::default()
     };
     let (sim, mut host) = start_memory(board, &config).unwrap();

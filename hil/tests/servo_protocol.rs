@@ -7,7 +7,8 @@ use landing_gear_protocol::ax18::{reg, units};
 use landing_gear_protocol::dxl::checksum;
 
 fn landing_pose() -> [[f64; 2]; 4] {
-    // Ticks at the landing pose (CONVENTIONS): left hip 819, left knee 205, right hip 205, right knee 819.
+    // Ticks at the landing pose (docs/CONVENTIONS.md): left hip 819, left knee 205, right hip
+    // 205, right knee 819.
     let t = |ticks: u16| units::ticks_to_rad(ticks);
     [
         [t(819), t(205)],

@@ -8,6 +8,8 @@
 //!   (instructions in, status out).
 //! * [`ax18`]: the AX-18A control table as data, plus unit conversions.
 //! * [`telemetry`]: the board <-> host sensor telemetry protocol (see `TELEMETRY.md`).
+//! * [`link`]: the settings both ends must agree on: the link [`Arrangement`](link::Arrangement)
+//!   (split / single) and the [`Pacing`](link::Pacing) of time (real time / lockstep).
 #![deny(missing_docs)]
 #![cfg_attr(
     not(test),
@@ -16,4 +18,5 @@
 
 pub mod ax18;
 pub mod dxl;
+pub mod link;
 pub mod telemetry;

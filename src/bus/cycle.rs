@@ -165,6 +165,34 @@ where
             }
             timeouts_in_a_row = 0;
         }
+        // One more try for each servo that missed, while the budget allows and the bus does
+        // not look stalled: on a noisy wire most misses are a single corrupted packet.
+        if timeouts_in_a_row < 2 {
+            for (i, &id) in ids.iter().enumerate() {
+                if out.failures[i].is_none() || start.elapsed() + cost > budget {
+                    continue;
+                }
+                match self
+                    .read_with_retries(id, addr::PRESENT_POSITION, 2, 0)
+                    .await
+                {
+                    Ok(r) => {
+                        let d = r.value;
+                        let d = d.as_slice();
+                        out.positions[i] = Some(Reply {
+                            value: u16::from_le_bytes([d[0], d[1]]),
+                            alarms: r.alarms,
+                        });
+                        out.failures[i] = None;
+                    }
+                    Err(
+                        e @ (BusError::Closed | BusError::Io(_) | BusError::WriteStalled { .. }),
+                    ) => return Err(e),
+                    Err(BusError::Timeout { .. }) => break,
+                    Err(_) => {}
+                }
+            }
+        }
         *cursor = (first + visited) % SERVO_COUNT;
         Ok(out)
     }

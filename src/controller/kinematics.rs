@@ -1,7 +1,7 @@
 //! Leg kinematics in the firmware's 2-D leg plane (thesis 3.4, App. C `goalAngles`), and the
 //! servo angle <-> ticks conversion of eq. 4.7.
 //!
-//! Per-leg coordinates (CONVENTIONS.md): `y` is vertical (negative = below the hip), `x` is
+//! Per-leg coordinates (docs/CONVENTIONS.md): `y` is vertical (negative = below the hip), `x` is
 //! lateral with +x pointing to the body's right, so left feet have `x < 0`. Joint angles are
 //! the servo angles (0 rad = servo centred), measured from the downward vertical.
 

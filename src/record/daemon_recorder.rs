@@ -50,9 +50,11 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use landing_gear_protocol::link::Pacing;
+
 use super::messages::{
     BusDir, BusPacket, ControllerState, Estimate, Event, EventKind, Goals, Led, LinkHealth,
-    Present, SimTruth, Stage, Stamp, TelemetryRaw,
+    Present, SimTruth, Stamp, TelemetryRaw,
 };
 use super::recorder::{
     host_time_ns_now, DropCounts, QueueFull, RecordSummary, Recorder, RecorderOptions, TestInfo,
@@ -63,7 +65,7 @@ use crate::bus::{ring_tap, BusRing, BusRingCounters, BusTap, Direction, RingFull
 use crate::config::{DaemonConfig, SERVO_COUNT};
 use crate::controller::{self, ticks_to_angle, LedMode, Leg, LegGeometry};
 use crate::cycle::ServoFault;
-use crate::daemon::{CycleReport, DaemonEvent, Observer, Pacing, StartupReport};
+use crate::daemon::{CycleReport, DaemonEvent, Observer, StartupReport};
 use crate::health::HealthSnapshot;
 use crate::land::{LandError, LandObserver, LandPlan, LandSummary};
 use crate::telemetry_client::SensorSample;
@@ -97,20 +99,18 @@ fn base_info(test_name: String, note: &str, config: &DaemonConfig, pacing: Pacin
     // The effective configuration (after command-line overrides), so that a replay runs exactly
     // what was run.
     info.config_toml = toml::to_string(config).unwrap_or_default();
-    let (clock, pacing_name) = match pacing {
-        Pacing::Lockstep => (
-            "virtual: lockstep cycle time in ns since the start of the run (not wall-clock)",
-            "lockstep",
-        ),
-        Pacing::Realtime => (
-            "wall: host_origin_ns (Unix epoch ns at start) + the daemon's cycle time",
-            "realtime",
-        ),
+    let clock = match pacing {
+        Pacing::Lockstep => {
+            "virtual: lockstep cycle time in ns since the start of the run (not wall-clock)"
+        }
+        Pacing::Realtime => {
+            "wall: host_origin_ns (Unix epoch ns at start) + the daemon's cycle time"
+        }
     };
     info.extra
         .insert(META_HOST_CLOCK.to_owned(), clock.to_owned());
     info.extra
-        .insert(META_PACING.to_owned(), pacing_name.to_owned());
+        .insert(META_PACING.to_owned(), pacing.as_str().to_owned());
     info.extra
         .insert(META_RATE_HZ.to_owned(), config.cycle.rate_hz.to_string());
     // The plot draws these as horizontal lines on the FSR panel.
@@ -162,16 +162,6 @@ pub fn run_test_info(
     let mut info = base_info("run".to_owned(), note, config, pacing);
     info.scenario = format!("prototype session ({})", config_path.display());
     info
-}
-
-fn stage(s: controller::Stage) -> Stage {
-    match s {
-        controller::Stage::Flight => Stage::Flight,
-        controller::Stage::Approach => Stage::Armed,
-        controller::Stage::Landing1 => Stage::Touchdown,
-        controller::Stage::Landing2 => Stage::Leveling,
-        controller::Stage::Locked => Stage::Locked,
-    }
 }
 
 fn led(l: LedMode) -> Led {
@@ -807,7 +797,7 @@ impl Writer {
             };
             let state = ControllerState {
                 stamp,
-                stage: stage(step.stage),
+                stage: step.stage,
                 touched: step.touched,
                 contact: step.contact,
                 leg_adjust_m: step.leg_adjust_m,

@@ -277,26 +277,68 @@ impl Estimate {
 }
 record_message!(Estimate, "/estimate", "landing_gear.Estimate");
 
-/// The landing controller's stage (thesis Figure 6-5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Stage {
-    /// Legs retracted, measuring the distance to the ground.
-    #[default]
-    Flight,
-    /// Landing-initiation distance reached: legs at the landing pose, waiting for a contact.
-    Armed,
-    /// Stage 1: from the first touchdown until all legs are down (force and attitude control).
-    Touchdown,
-    /// Stage 2: all legs down, attitude control alone, counting towards the lock.
-    Leveling,
-    /// Landing finished: servo positions locked.
-    Locked,
-}
+/// The landing controller's stage, recorded as the controller names it: the recording's stage
+/// type is [`crate::controller::Stage`] itself, written as the snake_case of its variant names
+/// ([`Stage::NAMES`]).
+pub use crate::controller::Stage;
 
 impl Stage {
-    /// The JSON names of all stages, in order.
-    pub const NAMES: [&'static str; 5] = ["flight", "armed", "touchdown", "leveling", "locked"];
+    /// The JSON names of all stages, in the controller's order (Flight, Approach, Landing1,
+    /// Landing2, Locked).
+    pub const NAMES: [&'static str; 5] = ["flight", "approach", "landing1", "landing2", "locked"];
+
+    /// All stages, in the order of [`NAMES`](Self::NAMES).
+    pub const ALL: [Stage; 5] = [
+        Stage::Flight,
+        Stage::Approach,
+        Stage::Landing1,
+        Stage::Landing2,
+        Stage::Locked,
+    ];
+
+    /// The JSON name of the stage (one of [`NAMES`](Self::NAMES)).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Flight => "flight",
+            Stage::Approach => "approach",
+            Stage::Landing1 => "landing1",
+            Stage::Landing2 => "landing2",
+            Stage::Locked => "locked",
+        }
+    }
+
+    /// The stage with JSON name `name`.
+    pub fn from_name(name: &str) -> Option<Stage> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+}
+
+/// Serde for a [`Stage`] field by its JSON name ([`Stage::name`]). The controller's own serde
+/// derive is not used for recordings, so the recorded names are fixed here, next to the schema.
+mod stage_name {
+    use serde::de::Error as _;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    use super::Stage;
+
+    pub fn serialize<S: Serializer>(stage: &Stage, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(stage.name())
+    }
+
+    /// Also reads the names recordings used before the recorder wrote the controller's own
+    /// (`armed`, `touchdown`, `leveling`), so `plot` and `replay` still open older files.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Stage, D::Error> {
+        let name = String::deserialize(d)?;
+        let legacy = match name.as_str() {
+            "armed" => Some(Stage::Approach),
+            "touchdown" => Some(Stage::Landing1),
+            "leveling" => Some(Stage::Landing2),
+            _ => None,
+        };
+        Stage::from_name(&name)
+            .or(legacy)
+            .ok_or_else(|| D::Error::unknown_variant(&name, &Stage::NAMES))
+    }
 }
 
 /// Landing LED state as commanded.
@@ -319,6 +361,7 @@ pub struct ControllerState {
     #[serde(flatten)]
     pub stamp: Stamp,
     /// Current stage.
+    #[serde(with = "stage_name")]
     pub stage: Stage,
     /// Per leg: has touched down in this landing (latched).
     pub touched: [bool; 4],

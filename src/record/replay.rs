@@ -31,13 +31,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use landing_gear_hil::board::{Arrangement, VirtualBoard};
+use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{self, Clock, PtyLinks, ServeConfig};
+use landing_gear_hil::serve::{self, PtyLinks, ServeConfig};
 use landing_gear_protocol::ax18::reg;
 use landing_gear_protocol::dxl::{
     ErrorBits, Instruction, InstructionDecoder, StatusDecoder, SyncWriteEntry, MAX_PACKET_LEN,
 };
+use landing_gear_protocol::link::{Arrangement, Pacing};
 use landing_gear_protocol::telemetry::{BoardFlags, LedMode, RangeStatus, SensorFrame};
 use serde::Serialize;
 
@@ -644,7 +645,10 @@ struct SimTimes {
 impl SimTimes {
     fn of(rec: &Recording, period: Duration) -> Self {
         let period_us = u64::try_from(period.as_micros()).unwrap_or(u64::MAX);
-        let lockstep = rec.test.get(META_PACING).is_some_and(|p| p == "lockstep");
+        let lockstep = rec
+            .test
+            .get(META_PACING)
+            .is_some_and(|p| p.parse() == Ok(Pacing::Lockstep));
         let origin = rec.host_origin_ns();
         let virtual_origin_ns = lockstep.then_some(origin);
         let first_board_us = rec
@@ -717,7 +721,7 @@ pub async fn replay_against_sim(
         .unwrap_or(scenario.run.seed);
     let board = VirtualBoard::new(&scenario, Arrangement::Split, seed)
         .map_err(|e| ReplayError::Sim(e.to_string()))?;
-    let mut serve_cfg = ServeConfig::for_scenario(&scenario, Clock::Lockstep, seed);
+    let mut serve_cfg = ServeConfig::for_scenario(&scenario, Pacing::Lockstep, seed);
     serve_cfg.end_us = None;
     let sim = serve::start_pty(board, &serve_cfg, &PtyLinks::default())
         .map_err(|e| ReplayError::Sim(e.to_string()))?;

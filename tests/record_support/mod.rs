@@ -226,11 +226,11 @@ pub fn write_landing(path: &Path, options: RecorderOptions, with_sim: bool) -> E
         let stage = if locked {
             Stage::Locked
         } else if all_down_sent {
-            Stage::Leveling
+            Stage::Landing2
         } else if touched.iter().any(|&b| b) {
-            Stage::Touchdown
+            Stage::Landing1
         } else if t >= EXTEND {
-            Stage::Armed
+            Stage::Approach
         } else {
             Stage::Flight
         };

@@ -1,4 +1,4 @@
-//! Leg kinematics in the servo angle convention (CONVENTIONS.md, thesis eq. 3.48 and App. C).
+//! Leg kinematics in the servo angle convention (docs/CONVENTIONS.md, thesis eq. 3.48 and App. C).
 //!
 //! Every joint turns about the body +x axis; a joint angle is the servo's eq. 4.7 angle, measured
 //! from the downward vertical. A link at absolute angle phi points along (0, sin phi, -cos phi) in

@@ -6,7 +6,7 @@
 //!   inertia, Coriolis and gravity terms are eq. 3.45-3.47 plus the moving-hip terms the thesis
 //!   drops, and the hip torques react on the body. Each joint carries the servo's reflected rotor
 //!   inertia (`legs.armature`).
-//! * Joint angles are servo angles (eq. 4.7 convention, CONVENTIONS.md), see [`kinematics`].
+//! * Joint angles are servo angles (eq. 4.7 convention, docs/CONVENTIONS.md), see [`kinematics`].
 //! * Contact per foot (eq. 3.57-3.62) with a stick/slip tangential spring; body-ground contact is
 //!   a crash, reported in [`GroundTruth::body_contact`] / [`GroundTruth::crashed`].
 //! * Terrains: [`Terrain`]; rigs (pulley, thrust eq. 3.55): [`Rig`].

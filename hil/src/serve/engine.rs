@@ -8,10 +8,10 @@ use crate::faults::{
     BoardFaultAction, BoardFaultSchedule, FaultConfig, FaultyLink, PortLink, PortLoss,
 };
 
+use landing_gear_protocol::link::{Arrangement, Pacing};
+
 use super::wire::{Channel, Wire};
-use super::{
-    lock_board, Clock, LinkCounters, ServeConfig, ServeError, ServedBoard, SimExit, Wiring,
-};
+use super::{lock_board, LinkCounters, ServeConfig, ServeError, ServedBoard, SimExit};
 
 /// Realtime pacing period: the board is advanced to wall-clock time at about 1 kHz.
 const TICK: Duration = Duration::from_millis(1);
@@ -37,7 +37,9 @@ struct LinkPath {
 pub(crate) struct Engine<B: ServedBoard, W: Wire> {
     board: Arc<Mutex<B>>,
     wire: W,
-    clock: Clock,
+    pacing: Pacing,
+    /// Simulated seconds per wall-clock second (real time only).
+    time_scale: f64,
     bus_timing: bool,
     bus_baud: u64,
     echo: bool,
@@ -70,10 +72,10 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         stop: Arc<AtomicBool>,
         counters: Arc<Mutex<LinkCounters>>,
     ) -> Self {
-        let (wiring, board_t0) = {
+        let (arrangement, board_t0) = {
             let mut b = lock_board(&board);
-            b.set_lockstep(matches!(config.clock, Clock::Lockstep));
-            (b.wiring(), b.now_us())
+            b.set_pacing(config.pacing);
+            (b.arrangement(), b.now_us())
         };
         let seed = config.fault_seed;
         // Latency is added once, on the board's transmissions; inbound bytes only risk drop/corruption.
@@ -86,19 +88,20 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             outbound: FaultyLink::new(&config.faults, seed, stream + 1),
             lost: false,
         };
-        let bus = (wiring == Wiring::Split).then(|| path(2));
+        let bus = (arrangement == Arrangement::Split).then(|| path(2));
         if config.faults.echo && bus.is_none() {
             tracing::warn!("fault `echo` applies to the bus link of the split arrangement; ignored on a single link");
         }
         let port_loss = config
             .faults
             .port_loss
-            .and_then(|loss| port_loss_channel(loss, wiring).map(|ch| (ch, loss.at_us)));
+            .and_then(|loss| port_loss_channel(loss, arrangement).map(|ch| (ch, loss.at_us)));
         Self {
             board,
             wire,
-            clock: config.clock,
-            bus_timing: config.bus_timing && !matches!(config.clock, Clock::Lockstep),
+            pacing: config.pacing,
+            time_scale: config.time_scale,
+            bus_timing: config.bus_timing && config.pacing == Pacing::Realtime,
             bus_baud: u64::from(config.bus_baud.max(1)),
             echo: config.faults.echo,
             faults_active: config.faults.drop > 0.0 || config.faults.corrupt > 0.0,
@@ -144,15 +147,15 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             self.check_pace(board_now);
 
             // Sleep until the next pacing tick, the next delayed byte, or input, whichever is first.
-            let mut wake_at: Option<u64> = match self.clock {
-                Clock::Realtime { .. } => {
+            let mut wake_at: Option<u64> = match self.pacing {
+                Pacing::Realtime => {
                     let elapsed = self.start.elapsed();
                     while next_tick <= elapsed {
                         next_tick += TICK;
                     }
                     Some(u64::try_from(next_tick.as_micros()).unwrap_or(u64::MAX))
                 }
-                Clock::Lockstep => None,
+                Pacing::Lockstep => None,
             };
             for due in [
                 self.host.outbound.next_due_us(),
@@ -174,9 +177,10 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
     /// Real time only: warns (at most every few seconds) when the board has fallen behind the
     /// wall clock, i.e. the plant runs slower than real time (e.g. a debug build).
     fn check_pace(&mut self, board_now: u64) {
-        let Clock::Realtime { time_scale } = self.clock else {
+        if self.pacing != Pacing::Realtime {
             return;
-        };
+        }
+        let time_scale = self.time_scale;
         let now = self.wall_us();
         let wanted = self.board_t0 + (now as f64 * time_scale) as u64;
         let lag_us = wanted.saturating_sub(board_now);
@@ -214,7 +218,8 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         drop(b);
         self.deliver_all(now)?;
 
-        if let Clock::Realtime { time_scale } = self.clock {
+        if self.pacing == Pacing::Realtime {
+            let time_scale = self.time_scale;
             let mut b = lock_board(&board);
             // Advance in bounded chunks: a slow plant falls behind rather than starving the links.
             let max_chunk = (MAX_ADVANCE_PER_PASS_US as f64 * time_scale.max(1.0)) as u64;
@@ -431,18 +436,18 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
     }
 }
 
-/// The channel a `port_loss` fault closes under `wiring`, or `None` (with a warning) when that link
-/// does not exist in this arrangement.
-fn port_loss_channel(loss: PortLoss, wiring: Wiring) -> Option<Channel> {
-    match (loss.link, wiring) {
-        (PortLink::Bus, Wiring::Split) => Some(Channel::Bus),
-        (PortLink::Telemetry, Wiring::Split) | (PortLink::Single, Wiring::SingleLink) => {
+/// The channel a `port_loss` fault closes under `arrangement`, or `None` (with a warning) when
+/// that link does not exist in this arrangement.
+fn port_loss_channel(loss: PortLoss, arrangement: Arrangement) -> Option<Channel> {
+    match (loss.link, arrangement) {
+        (PortLink::Bus, Arrangement::Split) => Some(Channel::Bus),
+        (PortLink::Telemetry, Arrangement::Split) | (PortLink::Single, Arrangement::Single) => {
             Some(Channel::Host)
         }
-        (link, wiring) => {
+        (link, arrangement) => {
             tracing::warn!(
                 %link,
-                ?wiring,
+                %arrangement,
                 "fault `port_loss`: this arrangement has no such link; ignored"
             );
             None

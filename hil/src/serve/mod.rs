@@ -10,11 +10,12 @@
 //! Both run the serving loop on a background thread and return a [`SimHandle`] to read the
 //! board's state (ground truth) while it runs, stop it, and learn how it ended.
 //!
-//! Clocks ([`Clock`]): in real time the loop advances the board to the scaled wall-clock time at
-//! about 1 kHz and may delay bus replies by their transfer time at the configured baud plus the
-//! servo's return delay (`bus_timing`); in lockstep the loop never paces and never delays: the
-//! board advances itself when the host's heartbeat for a period arrives, so a run is deterministic
-//! for a seed and goes as fast as the host.
+//! Pacing ([`ServeConfig::pacing`], the protocol crate's [`Pacing`]): in real time the loop
+//! advances the board to the wall-clock time times [`ServeConfig::time_scale`] at about 1 kHz
+//! and may delay bus replies by their transfer time at the configured baud plus the servo's
+//! return delay (`bus_timing`); in lockstep the loop never paces and never delays: the board
+//! advances itself when the host's heartbeat for a period arrives, so a run is deterministic for
+//! a seed and goes as fast as the host.
 //!
 //! Faults ([`crate::faults`]): byte drop/corruption on both directions of every link, latency on
 //! the board's transmissions, an echoing bus adapter, board-level faults applied through
@@ -38,6 +39,8 @@ use std::time::Duration;
 
 pub use memory::{MemoryLink, MEMORY_LINK_CAPACITY};
 pub use pty::Pty;
+
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 use crate::faults::{BoardFaultAction, FaultConfig};
 use engine::Engine;
@@ -84,38 +87,15 @@ pub enum ServeError {
     Thread(String),
 }
 
-/// How simulated time advances.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Clock {
-    /// Board time follows the wall clock times `time_scale` (1.0 = real time, 0.5 = half speed).
-    Realtime {
-        /// Simulated seconds per wall-clock second; must be positive.
-        time_scale: f64,
-    },
-    /// Board time advances only on the host's heartbeats; no pacing, no bus timing.
-    Lockstep,
-}
-
-impl Default for Clock {
-    fn default() -> Self {
-        Clock::Realtime { time_scale: 1.0 }
-    }
-}
-
-/// Which links a board is wired with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Wiring {
-    /// Two links: the Dynamixel bus and the telemetry link.
-    Split,
-    /// One link carrying telemetry with the bus bytes passed through inside it.
-    SingleLink,
-}
-
 /// How to serve a board.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServeConfig {
-    /// Real time or lockstep.
-    pub clock: Clock,
+    /// Who moves simulated time: the wall clock (times [`time_scale`](Self::time_scale)) or the
+    /// host's heartbeats (lockstep: no pacing, no bus timing).
+    pub pacing: Pacing,
+    /// Real time only: simulated seconds per wall-clock second (1.0 = real time, 0.5 = half
+    /// speed); must be positive. Ignored in lockstep.
+    pub time_scale: f64,
     /// Delay bus replies by their transfer time plus the servo's return delay (real time only).
     pub bus_timing: bool,
     /// Bus baud rate used for bus timing (the AX-18A default is 1 Mbps).
@@ -131,7 +111,8 @@ pub struct ServeConfig {
 impl Default for ServeConfig {
     fn default() -> Self {
         Self {
-            clock: Clock::default(),
+            pacing: Pacing::Realtime,
+            time_scale: 1.0,
             bus_timing: false,
             bus_baud: 1_000_000,
             faults: FaultConfig::default(),
@@ -143,7 +124,8 @@ impl Default for ServeConfig {
 
 impl ServeConfig {
     fn validate(&self) -> Result<(), ServeError> {
-        if let Clock::Realtime { time_scale } = self.clock {
+        if self.pacing == Pacing::Realtime {
+            let time_scale = self.time_scale;
             if !(time_scale.is_finite() && time_scale > 0.0) {
                 return Err(ServeError::Config(format!(
                     "time scale {time_scale} must be positive"
@@ -163,7 +145,7 @@ impl ServeConfig {
 /// and by scripted devices in tests.
 pub trait ServedBoard: Send + 'static {
     /// Which links the board expects.
-    fn wiring(&self) -> Wiring;
+    fn arrangement(&self) -> Arrangement;
     /// Bytes from the host on the telemetry (or single) link.
     fn handle_host_bytes(&mut self, bytes: &[u8]);
     /// Bytes from the host on the Dynamixel bus (split arrangement).
@@ -177,8 +159,8 @@ pub trait ServedBoard: Send + 'static {
     fn advance_to(&mut self, t_us: u64);
     /// Current simulated time (µs).
     fn now_us(&self) -> u64;
-    /// Lockstep (true): the board advances itself on heartbeats. Real time (false): the loop advances it.
-    fn set_lockstep(&mut self, lockstep: bool);
+    /// Lockstep: the board advances itself on heartbeats. Real time: the loop advances it.
+    fn set_pacing(&mut self, pacing: Pacing);
     /// Applies a board-level fault.
     fn apply_fault(&mut self, action: BoardFaultAction);
 }
@@ -407,7 +389,7 @@ fn spawn<B: ServedBoard, W: wire::Wire + 'static>(
     })
 }
 
-/// Serves `board` on ptys (one per link of its wiring) on a background thread.
+/// Serves `board` on ptys (one per link of its arrangement) on a background thread.
 ///
 /// The ptys exist and are raw before this returns, so clients may open [`SimHandle::ports`] at once.
 pub fn start_pty<B: ServedBoard>(
@@ -420,8 +402,8 @@ pub fn start_pty<B: ServedBoard>(
         path: p.path().to_owned(),
         link: p.link().map(Path::to_owned),
     };
-    let (wire, bell, ports) = match board.wiring() {
-        Wiring::Split => {
+    let (wire, bell, ports) = match board.arrangement() {
+        Arrangement::Split => {
             let bus = Pty::open(links.bus.as_deref())?;
             let telemetry = Pty::open(links.telemetry.as_deref())?;
             let ports = SimPorts {
@@ -432,7 +414,7 @@ pub fn start_pty<B: ServedBoard>(
             let (wire, bell) = PtyWire::new(Some(bus), telemetry)?;
             (wire, bell, ports)
         }
-        Wiring::SingleLink => {
+        Arrangement::Single => {
             let single = Pty::open(links.single.as_deref())?;
             let ports = SimPorts {
                 single: Some(served(&single)),
@@ -453,8 +435,8 @@ pub fn start_memory<B: ServedBoard>(
     config.validate()?;
     let doorbell = Arc::new(memory::Doorbell::default());
     let pair = || MemoryLink::pair_with(None, Some(doorbell.clone()));
-    let (wire, host) = match board.wiring() {
-        Wiring::Split => {
+    let (wire, host) = match board.arrangement() {
+        Arrangement::Split => {
             let (bus_host, bus_sim) = pair();
             let (tel_host, tel_sim) = pair();
             let wire = MemoryWire {
@@ -469,7 +451,7 @@ pub fn start_memory<B: ServedBoard>(
             };
             (wire, host)
         }
-        Wiring::SingleLink => {
+        Arrangement::Single => {
             let (host_end, sim_end) = pair();
             let wire = MemoryWire {
                 bus: None,

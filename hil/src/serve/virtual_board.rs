@@ -1,19 +1,22 @@
 //! [`ServedBoard`] for the simulator's own [`VirtualBoard`].
 
-use crate::board::{Arrangement, ClockMode, VirtualBoard};
+use landing_gear_protocol::link::{Arrangement, Pacing};
+
+use crate::board::VirtualBoard;
 use crate::faults::BoardFaultAction;
 use crate::plant::GroundTruth;
 use crate::scenario::Scenario;
 
-use super::{Clock, ServeConfig, ServedBoard, SimHandle, Wiring};
+use super::{ServeConfig, ServedBoard, SimHandle};
 
 impl ServeConfig {
     /// Serving settings for a scenario: the run ends after its `[run] duration_s`, its `[faults]`
-    /// table applies, and the fault streams derive from `seed` (the run's seed). Bus timing is
-    /// left off (set [`ServeConfig::bus_timing`] for a realistic bus in real time).
-    pub fn for_scenario(scenario: &Scenario, clock: Clock, seed: u64) -> Self {
+    /// table applies, and the fault streams derive from `seed` (the run's seed). Time scale 1,
+    /// bus timing left off (set [`ServeConfig::time_scale`] / [`ServeConfig::bus_timing`] for
+    /// other speeds or a realistic bus in real time).
+    pub fn for_scenario(scenario: &Scenario, pacing: Pacing, seed: u64) -> Self {
         Self {
-            clock,
+            pacing,
             faults: scenario.faults.clone(),
             fault_seed: scenario.faults.effective_seed(seed),
             end_us: Some((scenario.run.duration_s * 1e6).round() as u64),
@@ -30,11 +33,8 @@ impl SimHandle<VirtualBoard> {
 }
 
 impl ServedBoard for VirtualBoard {
-    fn wiring(&self) -> Wiring {
-        match self.arrangement() {
-            Arrangement::Split => Wiring::Split,
-            Arrangement::SingleLink => Wiring::SingleLink,
-        }
+    fn arrangement(&self) -> Arrangement {
+        VirtualBoard::arrangement(self)
     }
     fn handle_host_bytes(&mut self, bytes: &[u8]) {
         VirtualBoard::handle_host_bytes(self, bytes);
@@ -54,12 +54,8 @@ impl ServedBoard for VirtualBoard {
     fn now_us(&self) -> u64 {
         VirtualBoard::now_us(self)
     }
-    fn set_lockstep(&mut self, lockstep: bool) {
-        self.set_clock_mode(if lockstep {
-            ClockMode::Lockstep
-        } else {
-            ClockMode::Realtime
-        });
+    fn set_pacing(&mut self, pacing: Pacing) {
+        VirtualBoard::set_pacing(self, pacing);
     }
     fn apply_fault(&mut self, action: BoardFaultAction) {
         match action {

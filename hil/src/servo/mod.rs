@@ -102,7 +102,7 @@ impl ServoParams {
     }
 }
 
-/// The joint a servo drives on the prototype: ID = 2 * leg + joint + 1 (CONVENTIONS).
+/// The joint a servo drives on the prototype: ID = 2 * leg + joint + 1 (docs/CONVENTIONS.md).
 pub fn servo_id(leg: usize, joint: usize) -> u8 {
     // leg < 4 and joint < 2 in every caller; the result stays below 256 regardless.
     (2 * (leg % 4) + (joint % 2) + 1) as u8

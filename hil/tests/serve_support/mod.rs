@@ -3,7 +3,8 @@
 #![allow(dead_code)]
 
 use landing_gear_hil::faults::BoardFaultAction;
-use landing_gear_hil::serve::{ServedBoard, Wiring};
+use landing_gear_hil::serve::ServedBoard;
+use landing_gear_protocol::link::{Arrangement, Pacing};
 
 /// Host byte that acts as a lockstep heartbeat: advances the script's clock by one period.
 pub const HEARTBEAT: u8 = b'H';
@@ -22,7 +23,7 @@ pub const RETURN_DELAY_US: u32 = 500;
 /// * faults and time advances are recorded.
 #[derive(Debug)]
 pub struct ScriptBoard {
-    pub wiring: Wiring,
+    pub arrangement: Arrangement,
     pub now_us: u64,
     pub lockstep: bool,
     pub host_rx: Vec<u8>,
@@ -37,9 +38,9 @@ pub struct ScriptBoard {
 }
 
 impl ScriptBoard {
-    pub fn new(wiring: Wiring) -> Self {
+    pub fn new(arrangement: Arrangement) -> Self {
         Self {
-            wiring,
+            arrangement,
             now_us: 0,
             lockstep: false,
             host_rx: Vec::new(),
@@ -55,8 +56,8 @@ impl ScriptBoard {
 }
 
 impl ServedBoard for ScriptBoard {
-    fn wiring(&self) -> Wiring {
-        self.wiring
+    fn arrangement(&self) -> Arrangement {
+        self.arrangement
     }
     fn handle_host_bytes(&mut self, bytes: &[u8]) {
         self.host_rx.extend_from_slice(bytes);
@@ -101,8 +102,8 @@ impl ServedBoard for ScriptBoard {
     fn now_us(&self) -> u64 {
         self.now_us
     }
-    fn set_lockstep(&mut self, lockstep: bool) {
-        self.lockstep = lockstep;
+    fn set_pacing(&mut self, pacing: Pacing) {
+        self.lockstep = pacing == Pacing::Lockstep;
     }
     fn apply_fault(&mut self, action: BoardFaultAction) {
         if let BoardFaultAction::SetBoardPresent(p) = action {
