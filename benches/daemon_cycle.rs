@@ -37,6 +37,8 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32) {
     let mut config =
         DaemonConfig::from_toml_str(DEFAULT_SIM_CONFIG, "config/sim.toml").expect("config");
     config.bus.read_budget_us = 20_000;
+    // The same wire work per cycle as the firmware's loop: one goal SYNC_WRITE, eight reads.
+    config.bus.repeat_goals = false;
     let health = Arc::new(LinkHealth::new());
     let (Some(bus), Some(tel)) = (host.bus, host.telemetry) else {
         panic!("split links expected");
@@ -47,11 +49,15 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32) {
         daemon.startup(false).await.expect("startup");
         daemon.start_telemetry().await.expect("telemetry");
         if return_delay_us != config.bus.return_delay_us {
-            // Return Delay Time is EEPROM address 5, in 2 us units.
+            // Return Delay Time is held in 2 us units.
             for id in 1..=8 {
                 daemon
                     .bus_mut()
-                    .write_u8(id, 5, (return_delay_us / 2) as u8)
+                    .write_u8(
+                        id,
+                        landing_gear_protocol::ax18::reg::RETURN_DELAY_TIME.address,
+                        (return_delay_us / 2) as u8,
+                    )
                     .await
                     .expect("write return delay");
             }

@@ -771,7 +771,8 @@ where
                 let due = start + self.period * self.core.tick().wrapping_add(1);
                 let late = Instant::now().saturating_duration_since(due);
                 if !late.is_zero() {
-                    let skipped = (late.as_nanos() / self.period.as_nanos().max(1)) as u32 + 1;
+                    // The tick due right now runs; only those whose time has passed are skipped.
+                    let skipped = late.as_nanos().div_ceil(self.period.as_nanos().max(1)) as u32;
                     self.core.handle_overrun(skipped);
                     self.drain_events(observer);
                 }
@@ -848,7 +849,13 @@ where
         if self.config.bus.repeat_goals {
             // A second copy after the reads: a copy lost to a corrupted byte, or swallowed by a
             // servo parser waiting out a corrupted LEN, is usually delivered by this one.
-            if let Some(goals) = &plan.goals {
+            // If the reads just started a hold, the copy is the hold.
+            let second = if self.core.is_holding() {
+                self.core.shutdown_goals()
+            } else {
+                plan.goals
+            };
+            if let Some(goals) = &second {
                 if let Err(e) = self.bus.write_goals(goals).await {
                     return Err(self.bus_error(e));
                 }

@@ -191,6 +191,8 @@ pub struct LandSummary {
     /// Goal Positions the simulated servos received, per servo: (writes, min, max) as seen on
     /// the simulator's side of the wire.
     pub wire_goals: [(u64, u16, u16); 8],
+    /// Of those writes, how many each servo refused (outside its EEPROM angle limits).
+    pub wire_goals_refused: [u64; 8],
     /// One line: what happened (locked; not locked and why).
     pub verdict: String,
     /// The exit code `land` returns for this landing (0 locked, 1 not locked, 3 a servo or a
@@ -766,6 +768,7 @@ pub async fn land_with(
         seen = now;
     }
     summary.wire_goals = seen;
+    summary.wire_goals_refused = sim.with_board(|b| b.goal_watch()).map(|w| w.refused);
     summary.conclude();
     drop(observer);
     if let Err(e) = sim.shutdown() {

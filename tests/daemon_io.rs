@@ -13,13 +13,12 @@ use std::time::Duration;
 use landing_gear::config::{DaemonConfig, SERVO_COUNT};
 use landing_gear::cycle::ServoFault;
 use landing_gear::daemon::{
-    Daemon, DaemonError, DaemonEvent, LinkKind, PortNames, StartupReport, StopReason,
+    Daemon, DaemonError, DaemonEvent, LinkKind, Pacing, PortNames, StartupReport, StopReason,
 };
 use landing_gear::health::LinkHealth;
 use landing_gear::land::DEFAULT_SIM_CONFIG;
 use landing_gear_protocol::ax18::reg;
 use landing_gear_protocol::dxl::ErrorBits;
-use landing_gear_protocol::link::Pacing;
 use landing_gear_protocol::telemetry::LedMode;
 use tokio::io::DuplexStream;
 use tokio::sync::watch;
@@ -903,7 +902,7 @@ async fn realtime_overrun_skips_ticks_and_never_bursts_to_catch_up() {
 }
 
 #[tokio::test(start_paused = true)]
-#[ignore = "daemon bug: a cycle late by exactly k periods skips k + 1 ticks (src/daemon.rs run_inner: `late / period + 1`), idling through the tick due at that instant and over-counting the overrun"]
+
 async fn overrun_by_whole_periods_skips_only_the_ticks_that_passed() {
     let mut config = sim_config();
     // Six reads of exactly 25 ms: every slow cycle takes exactly three periods, so two ticks

@@ -14,11 +14,10 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use landing_gear::config::{DaemonConfig, SERVO_COUNT};
-use landing_gear::daemon::{CycleReport, DaemonEvent, Observer};
+use landing_gear::daemon::{CycleReport, DaemonEvent, Observer, Pacing};
 use landing_gear::health::{Counter, LinkHealth};
 use landing_gear_protocol::ax18::{reg, TABLE_LEN};
 use landing_gear_protocol::dxl::{ErrorBits, Instruction, InstructionDecoder, StatusPacket};
-use landing_gear_protocol::link::Pacing;
 use landing_gear_protocol::telemetry::{
     encode_board_to_vec, BoardFlags, BoardMessage, HostDecoder, HostMessage, LedMode, RangeStatus,
     SensorFrame,
