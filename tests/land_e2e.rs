@@ -72,8 +72,9 @@ fn assert_accepted(s: &LandSummary) {
         s.to_text()
     );
     assert!(
-        // 4.5 deg: over seeds 1-8 the steps12 PD peak pitch spreads from 1.1 to 4.5 deg
-        // (sensor noise alone; the thesis' lab run stayed within 2.5 deg, Fig. 6-11).
+        // 4.5 deg: over seeds 1-8 the steps12 PD peak pitch spreads from 2.1 to 4.1 deg (1.1 to
+        // 4.5 before the cycle core): sensor noise alone. The lab run stayed within 2.5 deg
+        // (thesis Fig. 6-11).
         s.true_peak_roll_deg <= 4.5 && s.true_peak_pitch_deg <= 4.5,
         "{} with {}: peak attitude above 4.5 degrees\n{}",
         s.scenario,
