@@ -174,9 +174,6 @@ pub enum DaemonError {
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
-    /// Nothing arrived from the board in time at start-up.
-    #[error("no telemetry from the board within {0:?}")]
-    Timeout(Duration),
 }
 
 impl DaemonError {
