@@ -488,6 +488,15 @@ impl CycleCore {
         &self.faults
     }
 
+    /// The servos faulted now, as (ID, why), for the end-of-run report.
+    pub fn faulted_servos(&self) -> Vec<(u8, String)> {
+        self.faults
+            .iter()
+            .zip(self.ids)
+            .filter_map(|(f, id)| f.map(|f| (id, f.to_string())))
+            .collect()
+    }
+
     /// Why the legs hold now (empty when they do not).
     pub fn hold_causes(&self) -> HoldCauses {
         let servos = self

@@ -399,28 +399,24 @@ where
         self.period
     }
 
-    fn port_lost_bus(&mut self, e: BusError) -> DaemonError {
-        self.lost = Some(LinkKind::Bus);
-        DaemonError::PortLost {
-            link: LinkKind::Bus,
-            port: self.ports.bus.clone(),
-            source: Box::new(e),
-        }
-    }
-
-    fn port_lost_telemetry(&mut self, e: TelemetryClientError) -> DaemonError {
-        self.lost = Some(LinkKind::Telemetry);
-        DaemonError::PortLost {
-            link: LinkKind::Telemetry,
-            port: self.ports.telemetry.clone(),
-            source: Box::new(e),
-        }
+    /// Notes the vanished link (shutdown then leaves it alone) and names its port.
+    fn port_lost(
+        &mut self,
+        link: LinkKind,
+        source: Box<dyn std::error::Error + Send + Sync>,
+    ) -> DaemonError {
+        self.lost = Some(link);
+        let port = match link {
+            LinkKind::Bus => self.ports.bus.clone(),
+            LinkKind::Telemetry => self.ports.telemetry.clone(),
+        };
+        DaemonError::PortLost { link, port, source }
     }
 
     fn bus_error(&mut self, e: BusError) -> DaemonError {
         match e {
             BusError::Closed | BusError::Io(_) | BusError::WriteStalled { .. } => {
-                self.port_lost_bus(e)
+                self.port_lost(LinkKind::Bus, Box::new(e))
             }
             e => DaemonError::Bus(e),
         }
@@ -429,7 +425,7 @@ where
     fn telemetry_error(&mut self, e: TelemetryClientError) -> DaemonError {
         match e {
             TelemetryClientError::Closed | TelemetryClientError::Io(_) => {
-                self.port_lost_telemetry(e)
+                self.port_lost(LinkKind::Telemetry, Box::new(e))
             }
             e => DaemonError::Telemetry(e),
         }
@@ -678,6 +674,20 @@ where
         report.positions = positions;
         self.core.handle_startup_positions(&positions);
         Ok(())
+    }
+
+    /// [`start_telemetry`](Self::start_telemetry), then [`startup`](Self::startup); on a
+    /// failure the daemon shuts down (LED off; no goals before torque-on) before returning it.
+    pub async fn start(&mut self, write_eeprom: bool) -> Result<StartupReport, DaemonError> {
+        let started = async {
+            self.start_telemetry().await?;
+            self.startup(write_eeprom).await
+        }
+        .await;
+        if started.is_err() {
+            self.shutdown().await;
+        }
+        started
     }
 
     /// Writes one Moving Speed to all eight servos in one SYNC_WRITE.

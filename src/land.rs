@@ -797,18 +797,7 @@ where
     if let Some(extra) = observer.extra.as_deref_mut() {
         daemon.bus_mut().set_tap(extra.bus_tap());
     }
-    let started = async {
-        daemon.start_telemetry().await?;
-        daemon.startup(false).await
-    }
-    .await;
-    let report = match started {
-        Ok(r) => r,
-        Err(e) => {
-            daemon.shutdown().await;
-            return Err(e.into());
-        }
-    };
+    let report = daemon.start(false).await?;
     if let Some(extra) = observer.extra.as_deref_mut() {
         extra.on_startup(&report);
     }
@@ -816,17 +805,11 @@ where
         .run(observer, stop, Some(settle), Some(max_cycles))
         .await?;
     let core = daemon.core();
-    let faulted = core
-        .servo_faults()
-        .iter()
-        .zip(core.ids())
-        .filter_map(|(f, id)| f.map(|f| (*id, f.to_string())))
-        .collect();
     Ok((
         reason,
         EndState {
             locked: core.is_locked(),
-            faulted,
+            faulted: core.faulted_servos(),
         },
     ))
 }

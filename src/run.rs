@@ -257,19 +257,7 @@ where
     if let Some(r) = recorder.as_deref_mut() {
         d.bus_mut().set_tap(r.take_bus_tap());
     }
-    let started = async {
-        d.start_telemetry().await?;
-        d.startup(write_eeprom).await
-    }
-    .await;
-    let report = match started {
-        Ok(r) => r,
-        Err(e) => {
-            // Start-up failed before torque-on: leave the legs as they are, the LED off.
-            d.shutdown().await;
-            return Err(e.into());
-        }
-    };
+    let report = d.start(write_eeprom).await?;
     report_startup(&report);
     if let Some(r) = recorder.as_deref_mut() {
         r.record_startup(&report);
@@ -283,15 +271,9 @@ where
     let reason = d.run(observer, stop, None, None).await?;
     tracing::info!(?reason, health = %serde_json::to_string(&d.health()).unwrap_or_default(), "stopped; legs held");
     let core = d.core();
-    let faulted = core
-        .servo_faults()
-        .iter()
-        .zip(core.ids())
-        .filter_map(|(f, id)| f.map(|f| (*id, f.to_string())))
-        .collect();
     Ok(RunOutcome {
         reason,
         locked: core.is_locked(),
-        faulted,
+        faulted: core.faulted_servos(),
     })
 }

@@ -139,19 +139,8 @@ where
                 continue;
             }
             out.attempted += 1;
-            match self
-                .read_with_retries(ids[i], addr::PRESENT_POSITION, 2, 0)
-                .await
-            {
-                Ok(r) => {
-                    let d = r.value;
-                    let d = d.as_slice();
-                    // The master checked the reply carries exactly 2 bytes.
-                    out.positions[i] = Some(Reply {
-                        value: u16::from_le_bytes([d[0], d[1]]),
-                        alarms: r.alarms,
-                    });
-                }
+            match self.read_position_once(ids[i]).await {
+                Ok(r) => out.positions[i] = Some(r),
                 Err(e @ (BusError::Closed | BusError::Io(_) | BusError::WriteStalled { .. })) => {
                     return Err(e)
                 }
@@ -172,17 +161,9 @@ where
                 if out.failures[i].is_none() || start.elapsed() + cost > budget {
                     continue;
                 }
-                match self
-                    .read_with_retries(id, addr::PRESENT_POSITION, 2, 0)
-                    .await
-                {
+                match self.read_position_once(id).await {
                     Ok(r) => {
-                        let d = r.value;
-                        let d = d.as_slice();
-                        out.positions[i] = Some(Reply {
-                            value: u16::from_le_bytes([d[0], d[1]]),
-                            alarms: r.alarms,
-                        });
+                        out.positions[i] = Some(r);
                         out.failures[i] = None;
                     }
                     Err(
@@ -195,5 +176,17 @@ where
         }
         *cursor = (first + visited) % SERVO_COUNT;
         Ok(out)
+    }
+
+    /// One Present Position READ, without retry (the cycle decides about a second try).
+    async fn read_position_once(&mut self, id: u8) -> Result<Reply<u16>, BusError> {
+        let r = self
+            .read_with_retries(id, addr::PRESENT_POSITION, 2, 0)
+            .await?;
+        // The master checked the reply carries exactly 2 bytes.
+        Ok(r.map(|d| {
+            let d = d.as_slice();
+            u16::from_le_bytes([d[0], d[1]])
+        }))
     }
 }
