@@ -30,6 +30,7 @@
 
 use std::time::Duration;
 
+use landing_gear_protocol::ax18::units;
 use landing_gear_protocol::dxl::ErrorBits;
 use landing_gear_protocol::telemetry::LedMode;
 
@@ -319,6 +320,14 @@ pub const SPEED_REPEATS: u8 = 5;
 /// A missing servo is read once every this many cycles.
 pub const MISSING_PROBE_EVERY: u32 = 4;
 
+/// The fastest an AX-18A turns, ticks per second: its no-load speed (e-manual: about 97 rpm
+/// at 12 V), whatever Moving Speed asks.
+const MAX_TICKS_PER_S: f64 = units::NO_LOAD_RPM * 6.0 / units::DEG_PER_TICK;
+/// Margin on that speed (a higher supply voltage, an external push).
+const REACH_MARGIN: f64 = 1.5;
+/// Ticks always within reach: encoder noise and the read's own timing.
+const REACH_SLACK_TICKS: u16 = 20;
+
 /// Fixed-capacity event queue (no allocation after construction).
 #[derive(Debug, Clone)]
 struct EventQueue {
@@ -375,6 +384,10 @@ pub struct FaultCounts {
     pub tipped: u32,
     /// Legs reported saturated.
     pub saturated_legs: u32,
+    /// Present Position answers set aside as implausible until a second read confirmed them
+    /// (a jump faster than the servo can turn, an alarm or a position beyond the limits seen
+    /// once: on a noisy wire a damaged reply can pass the 8-bit checksum).
+    pub suspect_reads: u32,
 }
 
 /// The control cycle's policy. See the module documentation.
@@ -391,6 +404,10 @@ pub struct CycleCore {
     /// Positions read in the last [`handle_reads`](Self::handle_reads), for the controller.
     fresh: [Option<u16>; SERVO_COUNT],
     misses: [u32; SERVO_COUNT],
+    /// When `present` was last read (start-up reads have no time).
+    present_at: [Option<Duration>; SERVO_COUNT],
+    /// A suspect answer awaiting confirmation by the next read.
+    suspect: [Option<(u16, ErrorBits, Duration)>; SERVO_COUNT],
     faults: [Option<ServoFault>; SERVO_COUNT],
     silent: bool,
     last_sample_at: Option<Duration>,
@@ -439,6 +456,8 @@ impl CycleCore {
             present: [None; SERVO_COUNT],
             fresh: [None; SERVO_COUNT],
             misses: [0; SERVO_COUNT],
+            present_at: [None; SERVO_COUNT],
+            suspect: [None; SERVO_COUNT],
             faults: [None; SERVO_COUNT],
             silent: false,
             last_sample_at: None,
@@ -677,17 +696,35 @@ impl CycleCore {
                     }
                 }
                 ServoRead::Position { ticks, alarms } => {
-                    self.misses[i] = 0;
-                    self.present[i] = Some(ticks);
-                    self.fresh[i] = Some(ticks);
-                    let (cw, ccw) = (self.limits.cw[i], self.limits.ccw[i]);
-                    let m = self.policy.limit_margin_ticks;
-                    if !alarms.is_empty() {
-                        Some(ServoFault::Alarm { bits: alarms.0 })
-                    } else if ticks.saturating_add(m) < cw || ticks > ccw.saturating_add(m) {
-                        Some(ServoFault::OutOfLimits { ticks, cw, ccw })
+                    if self.is_suspect(i, now, ticks, alarms)
+                        && !self.confirms(i, now, ticks, alarms)
+                    {
+                        // Set aside, not believed: it would move a hold or a lock. A servo
+                        // that keeps answering nonsense ends up missing.
+                        self.suspect[i] = Some((ticks, alarms, now));
+                        self.counts.suspect_reads = self.counts.suspect_reads.saturating_add(1);
+                        self.misses[i] = self.misses[i].saturating_add(1);
+                        if self.misses[i] >= u32::from(self.policy.missed_reads) {
+                            Some(ServoFault::Missing {
+                                misses: self.misses[i],
+                            })
+                        } else {
+                            self.faults[i]
+                        }
                     } else {
-                        None
+                        self.suspect[i] = None;
+                        self.misses[i] = 0;
+                        self.present[i] = Some(ticks);
+                        self.present_at[i] = Some(now);
+                        self.fresh[i] = Some(ticks);
+                        let (cw, ccw) = (self.limits.cw[i], self.limits.ccw[i]);
+                        if !alarms.is_empty() {
+                            Some(ServoFault::Alarm { bits: alarms.0 })
+                        } else if self.beyond_limits(i, ticks) {
+                            Some(ServoFault::OutOfLimits { ticks, cw, ccw })
+                        } else {
+                            None
+                        }
                     }
                 }
             };
@@ -696,6 +733,45 @@ impl CycleCore {
         // A new fault holds from the next plan on; note it now so the event order is cause,
         // then hold.
         self.update_hold(now);
+    }
+
+    fn beyond_limits(&self, i: usize, ticks: u16) -> bool {
+        let m = self.policy.limit_margin_ticks;
+        ticks.saturating_add(m) < self.limits.cw[i] || ticks > self.limits.ccw[i].saturating_add(m)
+    }
+
+    /// Whether `ticks` is farther from `from` (read at `from_at`) than the servo can turn by
+    /// `now`. Without a time (a start-up read) any distance is possible.
+    fn out_of_reach(from: u16, from_at: Option<Duration>, now: Duration, ticks: u16) -> bool {
+        let Some(at) = from_at else {
+            return false;
+        };
+        let dt = now.saturating_sub(at).as_secs_f64();
+        let reach = MAX_TICKS_PER_S * dt * REACH_MARGIN + f64::from(REACH_SLACK_TICKS);
+        f64::from(ticks.abs_diff(from)) > reach
+    }
+
+    /// An answer that would start a fault, or that jumped beyond what the motor can do since
+    /// the last believed one: believed only once a second answer agrees.
+    fn is_suspect(&self, i: usize, now: Duration, ticks: u16, alarms: ErrorBits) -> bool {
+        if self.faults[i].is_some() {
+            // Already faulted: an answer confirms or clears the fault as it is.
+            return false;
+        }
+        !alarms.is_empty()
+            || self.beyond_limits(i, ticks)
+            || self.present[i]
+                .is_some_and(|p| Self::out_of_reach(p, self.present_at[i], now, ticks))
+    }
+
+    /// Whether this answer agrees with the suspect one before it: both alarmed, or within the
+    /// motor's reach of each other (a servo in wheel mode stays within reach of itself).
+    fn confirms(&self, i: usize, now: Duration, ticks: u16, alarms: ErrorBits) -> bool {
+        let Some((prev, prev_alarms, prev_at)) = self.suspect[i] else {
+            return false;
+        };
+        (!alarms.is_empty() && !prev_alarms.is_empty())
+            || !Self::out_of_reach(prev, Some(prev_at), now, ticks)
     }
 
     fn set_fault(&mut self, i: usize, fault: Option<ServoFault>) {
@@ -854,6 +930,14 @@ impl CycleCore {
         self.events.push(CycleEvent::HoldStarted {
             goals: *goals.ticks(),
         });
+    }
+
+    /// The goals torque-on holds: every start-up position, clamped (all eight are read before
+    /// this is asked, or start-up has already failed).
+    pub fn startup_goals(&self, positions: &[Option<u16>; SERVO_COUNT]) -> ClampedGoals {
+        let held: [u16; SERVO_COUNT] =
+            std::array::from_fn(|i| positions[i].or(self.present[i]).unwrap_or(0));
+        self.limits.clamp(&held)
     }
 
     /// Goals that keep every servo where it is (last known positions, clamped), for the way out.

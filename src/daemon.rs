@@ -52,6 +52,14 @@ const LOCKSTEP_POLL: Duration = Duration::from_millis(2);
 /// legs hold is decided by simulated time (the core's silence rule), not by this wait.
 pub const LOCKSTEP_FRAME_WAIT: Duration = Duration::from_millis(50);
 
+/// Start-up: writes of one register before it is given up when it does not read back.
+pub const WRITE_VERIFY_ATTEMPTS: u8 = 3;
+
+/// Lockstep: quiet [`LOCKSTEP_POLL`] slices after a heartbeat before it is sent again.
+const HEARTBEAT_RESEND_SLICES: u32 = 3;
+/// Lockstep: copies of a heartbeat that got no answer at all.
+const HEARTBEAT_RESENDS: u32 = 3;
+
 /// Bus silence that lets a servo's parser drop a packet swallowed by a corrupted LEN byte: an
 /// AX-18A (and the emulated one) discards a partial packet after 100 ms without a byte.
 pub const PARSER_RESYNC_GAP: Duration = Duration::from_millis(120);
@@ -162,6 +170,16 @@ pub enum DaemonError {
         cw: u16,
         /// Configured CCW limit.
         ccw: u16,
+    },
+    /// A start-up write (goal or Moving Speed before torque-on) did not read back.
+    #[error("servo {id} {register} did not read back as {value} after {WRITE_VERIFY_ATTEMPTS} writes: torque left off")]
+    WriteNotApplied {
+        /// Servo ID.
+        id: u8,
+        /// Register name (control table).
+        register: &'static str,
+        /// Value written.
+        value: u16,
     },
     /// A link vanished (adapter unplugged, simulator gone).
     #[error("{link} port {port} lost: {source}")]
@@ -446,7 +464,7 @@ where
                 self.origin += self.period * periods;
                 let until_us = self.origin.as_micros() as u64;
                 self.send_heartbeat(0, until_us).await?;
-                self.lockstep_sample(after_us).await?;
+                self.lockstep_sample(0, after_us, until_us).await?;
                 Ok(())
             }
         }
@@ -546,10 +564,18 @@ where
                 (&reg::STATUS_RETURN_LEVEL, expected_srl),
             ];
             for (r, expected) in checks {
-                let found = match with_resync!(self, report, self.read_reg(id, r)) {
+                let mut found = match with_resync!(self, report, self.read_reg(id, r)) {
                     Ok(v) => v,
                     Err(e) => return Err(self.bus_error(e)),
                 };
+                if found != expected {
+                    // A damaged reply can pass the 8-bit checksum: a difference counts only
+                    // when a second read says the same.
+                    found = match with_resync!(self, report, self.read_reg(id, r)) {
+                        Ok(v) => v,
+                        Err(e) => return Err(self.bus_error(e)),
+                    };
+                }
                 report.eeprom.push((id, r.name, found));
                 if found != expected {
                     mismatches.push((
@@ -602,14 +628,17 @@ where
             report.positions[i] = Some(ticks);
         }
         self.core.handle_startup_positions(&report.positions);
-        // Goals := present (clamped) before torque-on, so torque-on holds the legs where they are.
-        if let Some(hold) = self.core.shutdown_goals() {
-            if let Err(e) = self.bus.write_goals(&hold).await {
-                return Err(self.bus_error(e));
-            }
-        }
+        // Goals := present (clamped) before torque-on, so torque-on holds the legs where they
+        // are. Each is written with an answered WRITE and read back: a lost or damaged
+        // SYNC_WRITE here would let torque-on drive a leg to whatever goal the servo held.
+        let hold = self.core.startup_goals(&report.positions);
         let speed = self.config.controller.speed_positioning;
-        self.set_moving_speed(speed).await?;
+        for (i, &id) in ids.iter().enumerate() {
+            self.write_verified(id, &reg::GOAL_POSITION, hold.ticks()[i], report)
+                .await?;
+            self.write_verified(id, &reg::MOVING_SPEED, speed, report)
+                .await?;
+        }
         self.core.note_applied(Some(speed), None);
         self.torque_on = true;
         for &id in ids {
@@ -618,6 +647,33 @@ where
             }
         }
         self.bring_into_limits(ids, report).await
+    }
+
+    /// Writes one register with an answered WRITE and reads it back (start-up, before
+    /// torque-on), retrying as every start-up call does; a value that does not read back is an
+    /// error naming the servo and the register.
+    async fn write_verified(
+        &mut self,
+        id: u8,
+        r: &'static Register,
+        value: u16,
+        report: &mut StartupReport,
+    ) -> Result<(), DaemonError> {
+        for _ in 0..WRITE_VERIFY_ATTEMPTS {
+            if let Err(e) = with_resync!(self, report, self.write_reg(id, r, value)) {
+                return Err(self.bus_error(e));
+            }
+            match with_resync!(self, report, self.read_reg(id, r)) {
+                Ok(v) if v == value => return Ok(()),
+                Ok(_) => report.retries += 1,
+                Err(e) => return Err(self.bus_error(e)),
+            }
+        }
+        Err(DaemonError::WriteNotApplied {
+            id,
+            register: r.name,
+            value,
+        })
     }
 
     /// A servo that starts beyond its configured limits (a leg hanging where the firmware's
@@ -634,12 +690,19 @@ where
         let outside = |i: usize, t: u16| {
             t.saturating_add(margin) < limits.cw[i] || t > limits.ccw[i].saturating_add(margin)
         };
+        // Read again after torque-on: a leg hanging free while start-up retries waited out a
+        // noisy bus may have swung since its first read (torque-on drives it back there).
         let mut positions = report.positions;
+        for (i, &id) in ids.iter().enumerate() {
+            if let Ok(t) = with_resync!(self, report, self.read_reg(id, &reg::PRESENT_POSITION)) {
+                positions[i] = Some(t);
+            }
+        }
         for (i, p) in positions.iter().enumerate() {
             if let Some(t) = *p {
                 if outside(i, t) {
                     tracing::warn!(
-                        "servo {} starts at {t} ticks, outside the configured limits {}..{}: bringing it to the limit",
+                        "servo {} is at {t} ticks after torque-on, outside the configured limits {}..{}: waiting for it to come inside",
                         ids[i], limits.cw[i], limits.ccw[i]
                     );
                 }
@@ -814,7 +877,7 @@ where
         let sample = match self.pacing {
             Pacing::Lockstep => {
                 let after_us = (now - self.period).as_micros() as u64;
-                self.lockstep_sample(after_us).await?
+                self.lockstep_sample(tick, after_us, until_us).await?
             }
             Pacing::Realtime => self.realtime_sample().await?,
         };
@@ -908,43 +971,62 @@ where
         Ok(())
     }
 
-    /// Lockstep: the frame the heartbeat produced, stamped after `after_us` (the previous
-    /// heartbeat's time), waiting at most [`LOCKSTEP_FRAME_WAIT`]; `None` when it was lost.
+    /// Lockstep: the newest frame the heartbeat produced (stamped in `(after_us, until_us]`).
+    /// The simulator writes all of a heartbeat's frames at once and the last one is stamped
+    /// `until_us`, so the wait ends when that one arrives; when it was lost, when a damaged
+    /// frame was followed by a quiet link, or after [`LOCKSTEP_FRAME_WAIT`]. Every surviving
+    /// frame of the window is considered, whatever order the bytes were read in, so which
+    /// frame a cycle uses does not depend on the host's speed. `None` when all were lost.
     async fn lockstep_sample(
         &mut self,
+        tick: u32,
         after_us: u64,
+        until_us: u64,
     ) -> Result<Option<SensorSample>, DaemonError> {
-        // After a heartbeat the simulator sends one frame: a frame rejected on the way (CRC,
-        // framing) is that frame, so it need not be waited out.
         let damaged = |h: &LinkHealth| {
             h.get(crate::health::Counter::TelemetryCrcFailures)
                 + h.get(crate::health::Counter::TelemetryDroppedBytes)
         };
         let before = damaged(&self.health);
         let deadline = Instant::now() + LOCKSTEP_FRAME_WAIT;
+        let mut newest: Option<SensorSample> = None;
+        let mut resends = 0;
+        let mut quiet_slices = 0;
         loop {
             let slice = (Instant::now() + LOCKSTEP_POLL).min(deadline);
             match self.telemetry.recv_until_quiet(slice).await {
                 Ok(Some(BoardEvent::Sensor(s))) if s.time_us > after_us => {
-                    // An advance over more than one stream period yields several frames: the
-                    // newest is this cycle's.
-                    let mut newest = s;
-                    loop {
-                        match self.telemetry.recv_ready().await {
-                            Ok(Some(BoardEvent::Sensor(n))) if n.time_us > newest.time_us => {
-                                newest = newer_sample(&newest, n);
-                            }
-                            Ok(Some(_)) => {}
-                            Ok(None) => return Ok(Some(newest)),
-                            Err(e) => return Err(self.telemetry_error(e)),
-                        }
+                    let last_due = s.time_us >= until_us;
+                    newest = Some(match &newest {
+                        Some(old) if old.time_us >= s.time_us => newer_sample(&s, *old),
+                        Some(old) => newer_sample(old, s),
+                        None => s,
+                    });
+                    if last_due {
+                        return Ok(newest);
                     }
                 }
                 Ok(Some(_)) => continue,
-                Ok(None) => {
-                    if Instant::now() >= deadline || damaged(&self.health) > before {
+                Ok(None) if newest.is_none() && damaged(&self.health) == before => {
+                    // Not one byte back: the heartbeat itself was most likely lost on the way
+                    // (a heartbeat for a time the board has reached is ignored, so a copy is
+                    // harmless).
+                    quiet_slices += 1;
+                    if Instant::now() >= deadline {
                         self.health.incr(crate::health::Counter::TelemetryTimeouts);
                         return Ok(None);
+                    }
+                    if quiet_slices % HEARTBEAT_RESEND_SLICES == 0 && resends < HEARTBEAT_RESENDS {
+                        resends += 1;
+                        self.send_heartbeat(tick, until_us).await?;
+                    }
+                }
+                Ok(None) => {
+                    if Instant::now() >= deadline || damaged(&self.health) > before {
+                        if newest.is_none() {
+                            self.health.incr(crate::health::Counter::TelemetryTimeouts);
+                        }
+                        return Ok(newest);
                     }
                 }
                 Err(e) => return Err(self.telemetry_error(e)),

@@ -295,8 +295,8 @@ impl LandSummary {
         let c = &self.fault_counts;
         let _ = writeln!(
             s,
-            "  faults         {} servo, {} telemetry silences, {} holds ({} cycles), {} overruns, {} tipped, {} saturated legs",
-            c.servo_faults, c.telemetry_silences, c.holds, c.hold_cycles, c.overruns, c.tipped, c.saturated_legs
+            "  faults         {} servo, {} telemetry silences, {} holds ({} cycles), {} overruns, {} tipped, {} saturated legs, {} suspect reads set aside",
+            c.servo_faults, c.telemetry_silences, c.holds, c.hold_cycles, c.overruns, c.tipped, c.saturated_legs, c.suspect_reads
         );
         for f in &self.faults {
             let _ = writeln!(s, "    {:7.2} s  {}", f.t_s, f.text);

@@ -208,6 +208,16 @@ fn an_alarm_holds_and_is_named() {
         ticks: start[5],
         alarms: ErrorBits(ErrorBits::OVERLOAD),
     };
+    // One alarmed answer may be a damaged reply: set aside until a second one agrees.
+    rig.cycle(true, 700, &reads);
+    assert!(
+        !rig.events
+            .iter()
+            .any(|e| matches!(e, CycleEvent::ServoFault { .. })),
+        "{:?}",
+        rig.events
+    );
+    assert_eq!(rig.core.counts().suspect_reads, 1);
     rig.cycle(true, 700, &reads);
     let plan = rig.cycle(true, 700, &reads);
     assert!(plan.holding);
@@ -232,6 +242,7 @@ fn a_servo_beyond_its_limits_holds_at_clamped_positions() {
     let mut away = start;
     away[2] = 1023;
     rig.cycle(true, 700, &all_read(&away));
+    rig.cycle(true, 700, &all_read(&away));
     let plan = rig.cycle(true, 700, &all_read(&away));
     assert!(plan.holding);
     let goals = plan.goals.unwrap();
@@ -249,6 +260,84 @@ fn a_servo_beyond_its_limits_holds_at_clamped_positions() {
     rig.cycle(true, 700, &all_read(&near));
     let plan = rig.cycle(true, 700, &all_read(&near));
     assert!(!plan.holding);
+}
+
+#[test]
+fn one_implausible_answer_is_set_aside_and_never_held_at() {
+    // On a noisy wire a damaged reply can pass the 8-bit checksum. Believed, it would start a
+    // hold at a position the leg is not at (a hold that moves the leg) or lock there.
+    let mut rig = Rig::started();
+    let start = mid(&rig.cfg);
+    rig.cycle(true, 700, &all_read(&start));
+    let before = rig.core.shutdown_goals().unwrap();
+    for bad in [1023, 0] {
+        // Beyond the limits once, then back: no fault, no hold, nothing moved.
+        let mut once = start;
+        once[2] = bad;
+        rig.cycle(true, 700, &all_read(&once));
+        let plan = rig.cycle(true, 700, &all_read(&start));
+        assert!(!plan.holding);
+    }
+    // Inside the limits, but farther than the motor turns in one period (servo 1: 611..963,
+    // mid 787; 97 rpm is about 100 ticks per 50 ms).
+    let mut jump = start;
+    jump[0] = rig.cfg.servos.ccw_limit[0];
+    rig.cycle(true, 700, &all_read(&jump));
+    assert_eq!(
+        rig.core.present()[0],
+        Some(start[0]),
+        "the jump is not believed"
+    );
+    rig.cycle(true, 700, &all_read(&start));
+    assert!(
+        !rig.events
+            .iter()
+            .any(|e| matches!(e, CycleEvent::ServoFault { .. })),
+        "{:?}",
+        rig.events
+    );
+    assert_eq!(rig.core.counts().suspect_reads, 3);
+    assert_eq!(rig.core.shutdown_goals().unwrap(), before);
+}
+
+#[test]
+fn a_jump_confirmed_by_the_next_answer_is_believed() {
+    let mut rig = Rig::started();
+    let start = mid(&rig.cfg);
+    rig.cycle(true, 700, &all_read(&start));
+    let mut moved = start;
+    moved[0] = rig.cfg.servos.ccw_limit[0];
+    rig.cycle(true, 700, &all_read(&moved));
+    rig.cycle(true, 700, &all_read(&moved));
+    assert_eq!(rig.core.present()[0], Some(moved[0]));
+    assert_eq!(rig.core.counts().suspect_reads, 1);
+}
+
+#[test]
+fn a_servo_that_keeps_answering_nonsense_ends_up_missing() {
+    let mut rig = Rig::started();
+    let start = mid(&rig.cfg);
+    rig.cycle(true, 700, &all_read(&start));
+    // Never twice alike, never within reach: each answer is set aside and counts as a miss.
+    let n = u32::from(rig.cfg.cycle.missed_reads);
+    for k in 0..n {
+        let mut r = start;
+        r[0] = if k % 2 == 0 { 0 } else { 1023 };
+        rig.cycle(true, 700, &all_read(&r));
+    }
+    assert!(
+        rig.events.iter().any(|e| matches!(
+            e,
+            CycleEvent::ServoFault {
+                id: 1,
+                fault: ServoFault::Missing { .. }
+            }
+        )),
+        "{:?}",
+        rig.events
+    );
+    let plan = rig.cycle(true, 700, &all_read(&start));
+    assert!(plan.goals.is_some());
 }
 
 #[test]

@@ -7,6 +7,7 @@ use landing_gear_protocol::dxl::{timing, ErrorBits, SyncWriteEntry};
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::time::Instant;
 
+use super::master::PARSER_FLUSH;
 use super::{addr, BusError, DxlMaster, Reply};
 use crate::config::SERVO_COUNT;
 use crate::safety::ClampedGoals;
@@ -114,6 +115,7 @@ where
         skip: u8,
     ) -> Result<PositionReadout, BusError> {
         let cost = self.position_read_cost();
+        let flush = timing::transfer_time(PARSER_FLUSH.len(), self.config().baud);
         let fits = if cost.is_zero() {
             SERVO_COUNT
         } else {
@@ -147,6 +149,11 @@ where
                 Err(e) => {
                     if matches!(e, BusError::Timeout { .. }) {
                         timeouts_in_a_row += 1;
+                        // No answer at all: perhaps every parser is swallowing a packet with
+                        // a corrupted LEN. End that packet so the next requests are heard.
+                        if start.elapsed() + flush + cost <= budget {
+                            self.flush_parsers().await?;
+                        }
                     }
                     out.failures[i] = Some(e);
                     continue;
@@ -169,7 +176,13 @@ where
                     Err(
                         e @ (BusError::Closed | BusError::Io(_) | BusError::WriteStalled { .. }),
                     ) => return Err(e),
-                    Err(BusError::Timeout { .. }) => break,
+                    Err(BusError::Timeout { .. }) => {
+                        // The repeated goals come next: let every parser hear them.
+                        if start.elapsed() + flush <= budget {
+                            self.flush_parsers().await?;
+                        }
+                        break;
+                    }
                     Err(_) => {}
                 }
             }

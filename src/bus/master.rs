@@ -26,6 +26,12 @@ const RX_CHUNK: usize = 512;
 /// the master from ever sending.
 const MAX_STALE_BYTES: usize = 64 * 1024;
 
+/// Zero bytes that end any packet a servo parser may still be collecting: after `FF FF ID LEN`
+/// an AX-18A takes the next LEN (at most 255) bytes as that packet, so a corrupted LEN makes
+/// it swallow the requests that follow. Zeros complete such a packet (its checksum fails and it
+/// is dropped) and can never start a new one (a packet starts with `FF FF`).
+pub const PARSER_FLUSH: [u8; 256] = [0; 256];
+
 /// An async Dynamixel Protocol 1.0 master over any byte link.
 ///
 /// One request is in flight at a time (the bus is half duplex); methods take `&mut self`.
@@ -409,6 +415,37 @@ where
                 Err(e) => return Err(e),
             }
         }
+    }
+
+    /// Writes [`PARSER_FLUSH`]: a servo parser swallowing requests after a corrupted LEN byte
+    /// answers again from the next request on. Costs the flush's wire time; nobody answers.
+    pub async fn flush_parsers(&mut self) -> Result<(), BusError> {
+        let deadline = Instant::now()
+            + timing::transfer_time(PARSER_FLUSH.len(), self.cfg.baud)
+            + self.cfg.timeout_padding;
+        let start = Instant::now();
+        match timeout_at(deadline, self.io.write_all(&PARSER_FLUSH)).await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(io_error(e)),
+            Err(_) => {
+                return Err(BusError::WriteStalled {
+                    waited: deadline.saturating_duration_since(start),
+                })
+            }
+        }
+        if let Some(tap) = self.tap.as_mut() {
+            tap(&BusEvent {
+                t: Instant::now(),
+                dir: Direction::ToBus,
+                bytes: &PARSER_FLUSH,
+            });
+        }
+        if self.cfg.echo_cancel {
+            // An echoing adapter returns the zeros; the next request's stale-input discard
+            // drops them.
+            tracing::trace!("parser flush sent on an echoing bus");
+        }
+        Ok(())
     }
 
     /// Writes `tx[..n]`, counts it and logs it. No flush (see the module docs).
