@@ -685,16 +685,7 @@ impl CycleCore {
             self.fresh[i] = None;
             let fault = match *read {
                 ServoRead::NotAttempted => continue,
-                ServoRead::Missed => {
-                    self.misses[i] = self.misses[i].saturating_add(1);
-                    if self.misses[i] >= u32::from(self.policy.missed_reads) {
-                        Some(ServoFault::Missing {
-                            misses: self.misses[i],
-                        })
-                    } else {
-                        self.faults[i]
-                    }
-                }
+                ServoRead::Missed => self.missed(i),
                 ServoRead::Position { ticks, alarms } => {
                     if self.is_suspect(i, now, ticks, alarms)
                         && !self.confirms(i, now, ticks, alarms)
@@ -703,14 +694,7 @@ impl CycleCore {
                         // that keeps answering nonsense ends up missing.
                         self.suspect[i] = Some((ticks, alarms, now));
                         self.counts.suspect_reads = self.counts.suspect_reads.saturating_add(1);
-                        self.misses[i] = self.misses[i].saturating_add(1);
-                        if self.misses[i] >= u32::from(self.policy.missed_reads) {
-                            Some(ServoFault::Missing {
-                                misses: self.misses[i],
-                            })
-                        } else {
-                            self.faults[i]
-                        }
+                        self.missed(i)
                     } else {
                         self.suspect[i] = None;
                         self.misses[i] = 0;
@@ -733,6 +717,18 @@ impl CycleCore {
         // A new fault holds from the next plan on; note it now so the event order is cause,
         // then hold.
         self.update_hold(now);
+    }
+
+    /// One more read of servo `i` without a usable answer: its fault once there are enough.
+    fn missed(&mut self, i: usize) -> Option<ServoFault> {
+        self.misses[i] = self.misses[i].saturating_add(1);
+        if self.misses[i] >= u32::from(self.policy.missed_reads) {
+            Some(ServoFault::Missing {
+                misses: self.misses[i],
+            })
+        } else {
+            self.faults[i]
+        }
     }
 
     fn beyond_limits(&self, i: usize, ticks: u16) -> bool {
