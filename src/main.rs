@@ -17,19 +17,28 @@ struct Cli {
     command: Option<Command>,
 }
 
-/// The exit-code contract, shown by `--help`.
-const EXIT_CODES: &str =
-    "Exit codes: 0 success (land, run: locked); 1 the job ran and the answer is no \
-(not locked); 2 usage, configuration or input file; 3 hardware, start-up or port (a servo missing \
-or faulted, EEPROM mismatch, a vanished port); 4 tipped or body contact (land, run).";
+/// Parses the command line; every subcommand's `--help` ends with [`EXIT_CODES`] (the bench
+/// tools' too, which are declared in `bench`). A usage error exits 2, as clap does.
+fn parse_cli() -> Cli {
+    use clap::{CommandFactory, FromArgMatches};
+    let command = Cli::command().mut_subcommands(|c| c.after_help(EXIT_CODES));
+    let matches = command.get_matches();
+    Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+}
+
+/// The exit-code contract of every subcommand, shown by every `--help` (README, "Exit codes").
+const EXIT_CODES: &str = "Exit codes (every subcommand): 0 success (land, run: locked; a \
+damaged recording whose readable part was used says so on stderr); 1 the job ran and the answer \
+is no (not locked, a servo not found, a difference found); 2 usage, configuration, or an input \
+or output file that cannot be used (unreadable recording, unknown channel or scenario); \
+3 hardware, port or system (a servo missing or faulted, EEPROM mismatch, a vanished port); \
+4 tipped or body contact (land, run).";
 
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Land once in the simulator through real ptys and print a summary (the default command).
-    #[command(after_help = EXIT_CODES)]
     Land(LandArgs),
     /// Drive the real prototype (or any pty pair) with the landing controller.
-    #[command(after_help = EXIT_CODES)]
     Run(landing_gear::run::RunArgs),
     /// Serve the simulated prototype on ptys until interrupted or the scenario ends.
     Sim(landing_gear::sim::SimArgs),
@@ -122,6 +131,9 @@ fn runtime() -> Result<tokio::runtime::Runtime, std::io::Error> {
         .build()
 }
 
+/// Exit code when the async runtime cannot be built (threads or file descriptors exhausted).
+const SYSTEM_FAILURE: u8 = 3;
+
 fn fail(msg: impl std::fmt::Display, code: u8) -> ExitCode {
     let _ = writeln!(std::io::stderr(), "landing-gear: {msg}");
     ExitCode::from(code)
@@ -145,7 +157,12 @@ fn land(args: LandArgs) -> ExitCode {
     };
     let rt = match runtime() {
         Ok(rt) => rt,
-        Err(e) => return fail(e, 1),
+        Err(e) => {
+            return fail(
+                format_args!("starting the async runtime: {e}"),
+                SYSTEM_FAILURE,
+            )
+        }
     };
     // --plot alone records to a temporary file and plots from it.
     let record_path = args.record.clone().or_else(|| {
@@ -186,7 +203,8 @@ fn land(args: LandArgs) -> ExitCode {
             let _ = std::fs::remove_file(path);
         }
         if let Err(e) = plotted {
-            return fail(e, 1);
+            let code = e.exit_code();
+            return fail(e, code);
         }
     }
     match result {
@@ -206,7 +224,10 @@ fn land(args: LandArgs) -> ExitCode {
             let code = e.exit_code();
             fail(e, code)
         }
-        Err(LandOrRecord::Record(e)) => fail(e, 1),
+        Err(LandOrRecord::Record(e)) => {
+            let code = e.exit_code();
+            fail(e, code)
+        }
     }
 }
 
@@ -228,7 +249,12 @@ impl From<landing_gear::record::RecordLandError> for LandOrRecord {
 fn replay(args: landing_gear::record::ReplayArgs) -> ExitCode {
     let rt = match runtime() {
         Ok(rt) => rt,
-        Err(e) => return fail(e, 1),
+        Err(e) => {
+            return fail(
+                format_args!("starting the async runtime: {e}"),
+                SYSTEM_FAILURE,
+            )
+        }
     };
     let mut stdout = std::io::stdout();
     match rt.block_on(landing_gear::record::run_replay_to(&args, &mut stdout)) {
@@ -237,14 +263,16 @@ fn replay(args: landing_gear::record::ReplayArgs) -> ExitCode {
             ExitCode::from(1)
         }
         Ok(_) => ExitCode::SUCCESS,
-        Err(e @ landing_gear::record::ReplayError::Usage(_)) => fail(e, 2),
-        Err(e) => fail(e, 1),
+        Err(e) => {
+            let code = e.exit_code();
+            fail(e, code)
+        }
     }
 }
 
 fn main() -> ExitCode {
     init_tracing();
-    let cli = Cli::parse();
+    let cli = parse_cli();
     let command = cli.command.unwrap_or_else(|| {
         Command::Land(LandArgs {
             scenario: "slope20".to_owned(),
@@ -266,7 +294,12 @@ fn main() -> ExitCode {
         Command::Run(args) => {
             let rt = match runtime() {
                 Ok(rt) => rt,
-                Err(e) => return fail(e, 1),
+                Err(e) => {
+                    return fail(
+                        format_args!("starting the async runtime: {e}"),
+                        SYSTEM_FAILURE,
+                    )
+                }
             };
             match rt.block_on(landing_gear::run::run(args)) {
                 Ok(outcome) => {
@@ -296,7 +329,12 @@ fn main() -> ExitCode {
         Command::Bench(cmd) => {
             let rt = match runtime() {
                 Ok(rt) => rt,
-                Err(e) => return fail(e, 1),
+                Err(e) => {
+                    return fail(
+                        format_args!("starting the async runtime: {e}"),
+                        SYSTEM_FAILURE,
+                    )
+                }
             };
             let mut out = std::io::stdout();
             match rt.block_on(landing_gear::bench::run_bench(cmd, &mut out)) {
@@ -314,6 +352,9 @@ fn main() -> ExitCode {
 fn record_result(r: Result<(), landing_gear::record::RecordError>) -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(e, 1),
+        Err(e) => {
+            let code = e.exit_code();
+            fail(e, code)
+        }
     }
 }

@@ -118,18 +118,17 @@ pub enum SimError {
 }
 
 impl SimError {
-    /// The process exit code: 2 for usage and configuration errors, 1 for run-time failures.
+    /// The process exit code (the CLI contract): 2 for usage and configuration errors (and an
+    /// unwritable stdout), 3 for the ptys, the signal handlers or a simulator that does not stop.
     pub fn exit_code(&self) -> ExitCode {
         match self {
             SimError::Scenario(_)
             | SimError::Board(_)
             | SimError::Faults(_)
-            | SimError::Usage(_) => ExitCode::from(2),
+            | SimError::Usage(_)
+            | SimError::Output(_) => ExitCode::from(2),
             SimError::Serve(ServeError::Config(_)) => ExitCode::from(2),
-            SimError::Serve(_)
-            | SimError::Signal(_)
-            | SimError::Output(_)
-            | SimError::Timeout(_) => ExitCode::from(1),
+            SimError::Serve(_) | SimError::Signal(_) | SimError::Timeout(_) => ExitCode::from(3),
         }
     }
 }

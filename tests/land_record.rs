@@ -5,10 +5,13 @@
 //! format and size.
 //!
 //! Needs `pip install mcap`. Without it the Python part is skipped with a message, except under
-//! CI (`CI` set), where it fails so that a missing install cannot pass silently.
+//! CI (`CI=1`), where it fails so that a missing install cannot pass silently
+//! (`tests/external_tool`).
 #![allow(clippy::unwrap_used, clippy::panic)] // tests may unwrap
 
-use std::io::Write;
+#[path = "external_tool/mod.rs"]
+mod external_tool;
+
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_landing-gear");
@@ -19,22 +22,11 @@ const SCRIPT: &str = concat!(
 const NOTE: &str = "bench 3, flat board, rope slack";
 
 fn python_mcap_ready() -> bool {
-    let probe = Command::new("python3").args(["-c", "import mcap"]).output();
-    let ok = matches!(&probe, Ok(o) if o.status.success());
-    if !ok {
-        let why = match probe {
-            Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_owned(),
-            Err(e) => format!("python3: {e}"),
-        };
-        if std::env::var_os("CI").is_some() {
-            panic!("Python check required under CI: `pip install mcap jsonschema` ({why})");
-        }
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED land_record Python check: `mcap` not importable ({why}); `pip install mcap` to run it"
-        );
-    }
-    ok
+    external_tool::python_modules(
+        "land_record Python check",
+        &["mcap"],
+        "python3 -m pip install mcap",
+    )
 }
 
 #[test]

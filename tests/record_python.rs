@@ -3,13 +3,15 @@
 //! (`tests/python/check_mcap.py`).
 //!
 //! Needs `pip install mcap jsonschema`. Without the packages the test is skipped with a message,
-//! except under CI (`CI` set), where it fails so that a missing install cannot pass silently.
+//! except under CI (`CI=1`), where it fails so that a missing install cannot pass silently
+//! (`tests/external_tool`).
 #![allow(clippy::unwrap_used, clippy::panic)] // tests may unwrap
 
+#[path = "external_tool/mod.rs"]
+mod external_tool;
 #[path = "record_support/mod.rs"]
 mod support;
 
-use std::io::Write;
 use std::path::Path;
 use std::process::Command;
 
@@ -18,28 +20,13 @@ use serde_json::json;
 
 const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_mcap.py");
 
-/// True when python3 with `mcap` (and `jsonschema`) is available; otherwise skips or fails.
+/// True when python3 with `mcap` and `jsonschema` is available; otherwise skips or fails.
 fn python_ready() -> bool {
-    let probe = Command::new("python3")
-        .args(["-c", "import mcap, jsonschema"])
-        .output();
-    let ok = matches!(&probe, Ok(o) if o.status.success());
-    if !ok {
-        let why = match probe {
-            Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_owned(),
-            Err(e) => format!("python3: {e}"),
-        };
-        if std::env::var_os("CI").is_some() {
-            panic!("Python check required under CI: `pip install mcap jsonschema` ({why})");
-        }
-        // Straight to stderr: libtest captures eprintln!, and a skip should be seen.
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED record_python: Python `mcap`/`jsonschema` not importable ({why}); \
-             `pip install mcap jsonschema` to run this check"
-        );
-    }
-    ok
+    external_tool::python_modules(
+        "record_python",
+        &["mcap", "jsonschema"],
+        "python3 -m pip install mcap jsonschema",
+    )
 }
 
 fn run_check(file: &Path, expected: &serde_json::Value) {
@@ -105,4 +92,59 @@ fn python_mcap_reads_the_landing_and_a_recovered_file() {
         &fixed,
         &json!({ "counts": report.messages, "metadata": ["test", "config", "eeprom"] }),
     );
+}
+
+/// Python `mcap` reads every message of `file` (the index-using reader, as a lab script would).
+fn python_reads(file: &Path) -> Result<u64, String> {
+    let code = "import sys\nfrom mcap.reader import make_reader\n\
+                with open(sys.argv[1], 'rb') as f:\n    \
+                print(sum(1 for _ in make_reader(f).iter_messages()))";
+    let out = Command::new("python3")
+        .args(["-c", code])
+        .arg(file)
+        .output()
+        .unwrap();
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).trim().parse().unwrap())
+    } else {
+        Err(String::from_utf8_lossy(&out.stderr).trim().to_owned())
+    }
+}
+
+/// A file missing its last 10 bytes is not "complete" for our reader exactly when the reference
+/// reader rejects it; its data section is intact, so no message is counted lost.
+#[test]
+fn a_file_cut_by_ten_bytes_is_damaged_for_us_and_for_python_mcap() {
+    use landing_gear::record::reader::{DamageKind, RecordScan};
+    if !python_ready() {
+        return;
+    }
+    let dir = support::scratch("python-cut10");
+    let path = dir.join("landing.mcap");
+    support::write_landing(&path, RecorderOptions::default(), true);
+    let whole = python_reads(&path).unwrap();
+    let mut scan = RecordScan::open(&path).unwrap();
+    let ours = scan
+        .by_ref()
+        .filter(|i| matches!(i, Ok(landing_gear::record::reader::Item::Message(_))))
+        .count() as u64;
+    assert!(scan.complete() && scan.damage().is_none());
+    assert_eq!(ours, whole, "both readers count the same messages");
+
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.join("cut10.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() - 10]).unwrap();
+    let py = python_reads(&cut);
+    assert!(
+        py.is_err(),
+        "Python mcap read a file cut by 10 bytes: {py:?}"
+    );
+    let mut scan = RecordScan::open(&cut).unwrap();
+    let n = scan.by_ref().filter(Result::is_ok).count();
+    assert!(n > 0);
+    assert!(!scan.complete(), "a cut file must not be complete");
+    let d = scan.damage().unwrap();
+    assert_eq!(d.kind, DamageKind::Footer, "{d}");
+    assert!(!d.loses_messages());
+    assert!(d.to_string().contains("Python mcap"), "{d}");
 }

@@ -3,8 +3,11 @@
 //! real-time clock and bus timing on (the SDK uses wall-clock timeouts).
 //!
 //! Needs `python3 -m pip install dynamixel-sdk` (it brings pyserial). Without it the test is skipped
-//! with a loud message, unless `LG_REQUIRE_DXL_SDK=1` (CI), which turns the skip into a failure.
+//! with a loud message, except under CI (`CI=1`), where it fails (`tests/external_tool`).
 #![allow(clippy::unwrap_used)] // tests may unwrap
+
+#[path = "external_tool/mod.rs"]
+mod external_tool;
 
 use std::io::Write;
 use std::path::Path;
@@ -47,21 +50,13 @@ impl SharedOut {
     }
 }
 
-fn sdk_available() -> bool {
-    Command::new("python3")
-        .args(["-c", "import dynamixel_sdk, serial"])
-        .status()
-        .is_ok_and(|s| s.success())
-}
-
 #[test]
 fn robotis_python_sdk_drives_the_simulated_servos() {
-    if !sdk_available() {
-        let msg = "python3 cannot import dynamixel_sdk: install it with `python3 -m pip install dynamixel-sdk`";
-        if std::env::var("LG_REQUIRE_DXL_SDK").is_ok_and(|v| v == "1") {
-            panic!("{msg} (LG_REQUIRE_DXL_SDK=1)");
-        }
-        eprintln!("\n*** SKIPPED robotis_python_sdk_drives_the_simulated_servos: {msg} ***\n");
+    if !external_tool::python_modules(
+        "robotis_python_sdk_drives_the_simulated_servos",
+        &["dynamixel_sdk", "serial"],
+        "python3 -m pip install dynamixel-sdk pyserial",
+    ) {
         return;
     }
     let link = std::env::temp_dir().join(format!("lg-sdk-bus-{}", std::process::id()));

@@ -2,6 +2,8 @@
 //! clients (the `serialport` crate and Python's pyserial) opening the slave path.
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
+#[path = "../../tests/external_tool/mod.rs"]
+mod external_tool;
 mod serve_support;
 
 use std::fs::{File, OpenOptions};
@@ -232,11 +234,11 @@ fn serialport_client_non_exclusive_works_and_reopens() {
 
 #[test]
 fn pyserial_client_works_and_reopens() {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import serial"])
-        .status();
-    if !matches!(probe, Ok(s) if s.success()) {
-        eprintln!("SKIPPED pyserial_client_works_and_reopens: python3 with pyserial not available (pip install pyserial)");
+    if !external_tool::python_modules(
+        "pyserial_client_works_and_reopens",
+        &["serial"],
+        "python3 -m pip install pyserial",
+    ) {
         return;
     }
     let sim = start_pty(

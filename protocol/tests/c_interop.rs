@@ -5,9 +5,12 @@
 //! C encodes the golden messages (and random ones) -> compared byte for byte with the vectors
 //! and the Rust encoder, decoded by Rust; Rust encodes frames and mutated streams -> C decodes
 //! them -> its results and counters must equal the Rust decoders'.
-//! If gcc is not installed the tests say so and pass without checking anything.
+//! If gcc is not installed the tests say so and skip, except under CI (`CI=1`), where they fail
+//! (`tests/external_tool/mod.rs` at the workspace root decides).
 #![allow(clippy::unwrap_used)]
 
+#[path = "../../tests/external_tool/mod.rs"]
+mod external_tool;
 mod telemetry_common;
 
 use std::io::Write;
@@ -43,8 +46,12 @@ fn driver() -> Option<&'static Path> {
     static DRIVER: OnceLock<Option<PathBuf>> = OnceLock::new();
     DRIVER
         .get_or_init(|| {
-            if Command::new("gcc").arg("--version").output().is_err() {
-                eprintln!("SKIPPED: gcc not found on PATH; the C library was not checked");
+            if !external_tool::available(
+                "c_interop",
+                "gcc",
+                "apt-get install gcc",
+                &["gcc", "--version"],
+            ) {
                 return None;
             }
             let out_dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("lg_telemetry_interop");

@@ -72,6 +72,15 @@ pub enum RecordError {
         /// What is missing.
         what: String,
     },
+    /// The input is not an MCAP recording at all (empty, or no MCAP magic), or holds nothing
+    /// readable.
+    #[error("{}: unreadable: {reason}", path.display())]
+    Unreadable {
+        /// The file given.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The output file name cannot be used (e.g. an unknown image extension).
     #[error("{}: {reason}", path.display())]
     BadOutput {
@@ -83,6 +92,23 @@ pub enum RecordError {
 }
 
 impl RecordError {
+    /// The process exit code (the CLI contract): every recording-tool error is about a file or
+    /// an argument the user gave (unreadable input, unusable output path, unknown channel), so
+    /// 2.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Io { .. }
+            | Self::Mcap { .. }
+            | Self::Json { .. }
+            | Self::Csv { .. }
+            | Self::Plot { .. }
+            | Self::UnknownChannel { .. }
+            | Self::NoData { .. }
+            | Self::Unreadable { .. }
+            | Self::BadOutput { .. } => 2,
+        }
+    }
+
     /// Wraps an I/O error with the file it concerns.
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Self::Io {

@@ -190,6 +190,7 @@ const FIXED_COLUMNS: [&str; 3] = ["t_s", "log_time_ns", "publish_time_ns"];
 /// Exports `input` per `args`; returns the files written.
 pub fn export(args: &ExportArgs) -> Result<Vec<ExportedFile>, RecordError> {
     let input = &args.input;
+    check_output_dir(args)?;
     let mut scan = RecordScan::open(input)?;
     let mut catalog = Catalog::default();
     let mut sinks: BTreeMap<String, Sink> = BTreeMap::new();
@@ -311,6 +312,38 @@ pub fn export(args: &ExportArgs) -> Result<Vec<ExportedFile>, RecordError> {
         });
     }
     Ok(written)
+}
+
+/// The directory the CSV files go to must exist (checked before reading, so a typo costs no scan).
+fn check_output_dir(args: &ExportArgs) -> Result<(), RecordError> {
+    let out = &args.output;
+    let as_dir = args.channel.is_none()
+        && (out.as_os_str().to_string_lossy().ends_with('/') || out.is_dir());
+    if args.channel.is_some() && out.is_dir() {
+        return Err(RecordError::BadOutput {
+            path: out.clone(),
+            reason: "is a directory; with --channel, -o names the CSV file".to_owned(),
+        });
+    }
+    let dir = if as_dir {
+        out.as_path()
+    } else {
+        match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        }
+    };
+    if dir.is_dir() {
+        Ok(())
+    } else {
+        Err(RecordError::BadOutput {
+            path: out.clone(),
+            reason: format!(
+                "the output directory {} does not exist (create it first)",
+                dir.display()
+            ),
+        })
+    }
 }
 
 /// Runs `export`, listing the files written on `out`.

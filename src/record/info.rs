@@ -131,6 +131,14 @@ pub fn file_info(path: &Path) -> Result<FileInfo, RecordError> {
     }
     info.complete = scan.complete();
     info.damage = scan.damage().cloned();
+    if scan.records_read() == 0 {
+        if let Some(d) = &info.damage {
+            return Err(RecordError::Unreadable {
+                path: path.to_path_buf(),
+                reason: d.to_string(),
+            });
+        }
+    }
     Ok(info)
 }
 
@@ -146,9 +154,8 @@ pub fn write_report(info: &FileInfo, out: &mut dyn Write) -> std::io::Result<()>
         (_, true) => writeln!(out, "state:      complete")?,
         (Some(d), false) => writeln!(
             out,
-            "state:      UNFINISHED near byte {} ({}); read up to there. \
-             Run `landing-gear recover` for a complete copy.",
-            d.near_byte, d.reason
+            "state:      DAMAGED: {d}. Read up to there; \
+             `landing-gear recover` writes a complete copy."
         )?,
         (None, false) => writeln!(out, "state:      UNFINISHED")?,
     }

@@ -30,6 +30,13 @@ pub const DEFAULT_FSR_THRESHOLD: f64 = 300.0;
 /// FSR force-controller set-point drawn when the file does not say (`PD_FS(.., 400, ..)`).
 pub const DEFAULT_FSR_SETPOINT: f64 = 400.0;
 
+/// Smallest image that fits the four panels and their legends, pixels.
+pub const MIN_SIZE: (u32, u32) = (300, 400);
+/// Largest width or height, pixels.
+pub const MAX_SIDE: u32 = 8192;
+/// Largest image, pixels (8192 x 4096: a 100 MB RGB buffer).
+pub const MAX_PIXELS: u64 = 8192 * 4096;
+
 /// Arguments of `landing-gear plot`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct PlotArgs {
@@ -38,10 +45,10 @@ pub struct PlotArgs {
     /// The image to write; `.png` or `.svg`.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
-    /// Image width in pixels.
+    /// Image width in pixels (300..=8192; width x height at most 8192 x 4096 pixels).
     #[arg(long, default_value_t = 1200)]
     pub width: u32,
-    /// Image height in pixels.
+    /// Image height in pixels (400..=8192).
     #[arg(long, default_value_t = 1500)]
     pub height: u32,
     /// FSR contact threshold line (default: the file's `fsr_threshold` metadata, else 300).
@@ -688,15 +695,9 @@ pub fn write_image(d: &PlotData, output: &Path, size: (u32, u32)) -> Result<(), 
 /// Runs `plot`, reporting the file written on `out`.
 pub fn run_plot_to(args: &PlotArgs, out: &mut dyn Write) -> Result<PlotData, RecordError> {
     image_format(&args.output)?;
-    if args.width < 300 || args.height < 400 {
-        return Err(RecordError::BadOutput {
-            path: args.output.clone(),
-            reason: format!(
-                "{}x{} is too small (at least 300x400)",
-                args.width, args.height
-            ),
-        });
-    }
+    check_size(&args.output, args.width, args.height)?;
+    check_fsr_line("--fsr-threshold", args.fsr_threshold, &args.output)?;
+    check_fsr_line("--fsr-setpoint", args.fsr_setpoint, &args.output)?;
     let mut d = load(&args.input)?;
     if let Some(v) = args.fsr_threshold {
         d.fsr_threshold = v;
@@ -715,6 +716,45 @@ pub fn run_plot_to(args: &PlotArgs, out: &mut dyn Write) -> Result<PlotData, Rec
     )
     .map_err(|e| RecordError::io("<stdout>", e))?;
     Ok(d)
+}
+
+/// Refuses an image size outside [`MIN_SIZE`], [`MAX_SIDE`] and [`MAX_PIXELS`] (the drawing
+/// backend panics or allocates gigabytes beyond them).
+pub fn check_size(output: &Path, width: u32, height: u32) -> Result<(), RecordError> {
+    let (min_w, min_h) = MIN_SIZE;
+    let reason = if width < min_w || height < min_h {
+        Some(format!(
+            "{width}x{height} is too small (at least {min_w}x{min_h})"
+        ))
+    } else if width > MAX_SIDE || height > MAX_SIDE {
+        Some(format!(
+            "{width}x{height} is too large (at most {MAX_SIDE} pixels a side)"
+        ))
+    } else if u64::from(width) * u64::from(height) > MAX_PIXELS {
+        Some(format!(
+            "{width}x{height} is too large (at most {MAX_PIXELS} pixels, e.g. 8192x4096)"
+        ))
+    } else {
+        None
+    };
+    match reason {
+        Some(reason) => Err(RecordError::BadOutput {
+            path: output.to_path_buf(),
+            reason,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// An FSR line must be a finite ADC count (0..=4095, the 12-bit range).
+fn check_fsr_line(flag: &str, v: Option<f64>, output: &Path) -> Result<(), RecordError> {
+    match v {
+        Some(v) if !(v.is_finite() && (0.0..=4095.0).contains(&v)) => Err(RecordError::BadOutput {
+            path: output.to_path_buf(),
+            reason: format!("{flag} {v} is not an ADC count in 0..=4095"),
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// `landing-gear plot`: the file written on stdout.

@@ -124,6 +124,18 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordError
     }
     report.input_complete = scan.complete();
     report.damage = scan.damage().cloned();
+    if scan.records_read() == 0 {
+        // Nothing to write: a "recovered" empty file would only hide that the input is lost.
+        drop(writer);
+        let _ = std::fs::remove_file(output);
+        return Err(RecordError::Unreadable {
+            path: input.to_path_buf(),
+            reason: match &report.damage {
+                Some(d) => format!("nothing to recover: {d}"),
+                None => "nothing to recover: no record in the file".to_owned(),
+            },
+        });
+    }
     writer.finish().map_err(|e| RecordError::mcap(output, e))?;
     let mut inner = writer.into_inner();
     inner.flush().map_err(|e| RecordError::io(output, e))?;
@@ -147,12 +159,7 @@ pub fn run_recover_to(
     let input = args.input.display();
     match (&report.damage, report.input_complete) {
         (_, true) => writeln!(out, "{input}: complete file (nothing was lost)").map_err(w)?,
-        (Some(d), false) => writeln!(
-            out,
-            "{input}: damaged near byte {}: {}",
-            d.near_byte, d.reason
-        )
-        .map_err(w)?,
+        (Some(d), false) => writeln!(out, "{input}: {d}").map_err(w)?,
         (None, false) => writeln!(out, "{input}: unfinished").map_err(w)?,
     }
     writeln!(

@@ -107,6 +107,23 @@ pub enum ReplayError {
     Output(#[source] std::io::Error),
 }
 
+impl ReplayError {
+    /// The process exit code (the CLI contract): 2 for a bad argument, recording, configuration
+    /// or scenario; 3 when the simulator, its ptys or the links over them fail.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Record(e) => e.exit_code(),
+            Self::Recording { .. }
+            | Self::Usage(_)
+            | Self::Config(_)
+            | Self::Core(_)
+            | Self::Scenario(_)
+            | Self::Output(_) => 2,
+            Self::Sim(_) | Self::Transport(_) | Self::Bus(_) | Self::Telemetry(_) => 3,
+        }
+    }
+}
+
 /// What to replay against.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ReplayTarget {
