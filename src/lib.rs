@@ -9,6 +9,7 @@
 )]
 
 pub mod bench;
+pub mod bounds;
 pub mod bus;
 pub mod config;
 pub mod controller;

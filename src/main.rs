@@ -72,8 +72,9 @@ struct LandArgs {
     /// Pace in wall-clock time (with bus timing) instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// Seed of sensor noise and faults.
-    #[arg(long, value_name = "N")]
+    /// Seed of sensor noise and faults, 0..=2^64-1.
+    #[arg(long, value_name = "N", allow_hyphen_values = true,
+          value_parser = landing_gear::bounds::parse_seed)]
     seed: Option<u64>,
     /// Print the summary as one JSON object.
     #[arg(long)]

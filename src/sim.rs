@@ -66,25 +66,29 @@ pub struct SimArgs {
     /// Real-time clock (the default): time follows the wall clock.
     #[arg(long)]
     pub realtime: bool,
-    /// Seed for sensor noise and faults (default: the scenario's [run] seed).
-    #[arg(long)]
+    /// Seed for sensor noise and faults, 0..=2^64-1 (default: the scenario's [run] seed).
+    #[arg(long, value_name = "N", allow_hyphen_values = true, value_parser = crate::bounds::parse_seed)]
     pub seed: Option<u64>,
     /// Faults on top of the scenario's [faults], e.g.
     /// "drop=0.01,corrupt=0.005,latency_us=200,echo,silent=3,overload=5@2s,telemetry_loss=0.1,board_flap=2s/1s,port_loss=bus@2s".
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<String>,
-    /// Simulated seconds per wall-clock second (real-time clock only).
-    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    /// Simulated seconds per wall-clock second, 0.01..=100 (real-time clock only).
+    #[arg(long, value_name = "X", default_value_t = 1.0, allow_hyphen_values = true,
+          value_parser = crate::bounds::parse_time_scale)]
     pub time_scale: f64,
     /// Delay bus replies by their transfer time at --baud plus the servo's Return Delay Time, as
     /// on a real bus (real-time clock only; lockstep always answers at once).
     #[arg(long)]
     pub bus_timing: bool,
-    /// Bus baud rate for bus timing.
-    #[arg(long, value_name = "BAUD", default_value_t = 1_000_000)]
+    /// Bus baud rate for bus timing: one an AX-18A can be set to (2 Mbps / (n + 1) within 3 %).
+    #[arg(long, value_name = "BAUD", default_value_t = 1_000_000,
+          value_parser = crate::bench::parse::parse_baud)]
     pub baud: u32,
-    /// Simulated seconds to run (default: the scenario's [run] duration_s; 0 = until interrupted).
-    #[arg(long, value_name = "SECONDS")]
+    /// Simulated seconds to run, 0..=86400 (default: the scenario's [run] duration_s; 0 = until
+    /// interrupted).
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true,
+          value_parser = crate::bounds::parse_duration_s)]
     pub duration: Option<f64>,
 }
 

@@ -58,6 +58,10 @@ pub(super) async fn run(
     }
     let mut n: u64 = 0;
     let mut lines = Vec::new();
+    // One listener (SIGINT and SIGTERM) for the whole run: once first polled it keeps a signal
+    // that arrives during the bus reads, which a listener made anew each loop would lose.
+    let stop = crate::signals::wait_for_stop();
+    tokio::pin!(stop);
     loop {
         if args.count.is_some_and(|c| n >= c) {
             break;
@@ -67,7 +71,7 @@ pub(super) async fn run(
         } else {
             tokio::select! {
                 _ = tick.tick() => {}
-                _ = tokio::signal::ctrl_c() => break,
+                () = &mut stop => break,
             }
         }
         n += 1;

@@ -19,6 +19,9 @@ const TICK: Duration = Duration::from_millis(1);
 const BITS_PER_BYTE: u64 = 10;
 /// Most simulated time (µs, at time scale 1) one pass advances the board by.
 const MAX_ADVANCE_PER_PASS_US: u64 = 1_000;
+/// Wall time one pass may spend advancing the board before it looks at its stop flag and links
+/// again (a slow plant at a high time scale must not make a stop wait for a whole chunk).
+const PASS_BUDGET: Duration = Duration::from_millis(20);
 /// Simulated time the board may lag behind the scaled wall clock before a warning.
 const MAX_LAG_US: u64 = 200_000;
 /// Minimum time between two "slower than real time" warnings.
@@ -223,10 +226,21 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             let mut b = lock_board(&board);
             // Advance in bounded chunks: a slow plant falls behind rather than starving the links.
             let max_chunk = (MAX_ADVANCE_PER_PASS_US as f64 * time_scale.max(1.0)) as u64;
-            let target =
+            let mut target =
                 (self.board_t0 + (now as f64 * time_scale) as u64).min(b.now_us() + max_chunk);
+            // Never past the end: the run ends at its end time, not a chunk later.
+            if let Some(end) = self.end_us {
+                target = target.min(end);
+            }
             if target > b.now_us() {
-                b.advance_to(target);
+                let deadline = Instant::now() + PASS_BUDGET;
+                while b.now_us() < target {
+                    let piece = (b.now_us() + MAX_ADVANCE_PER_PASS_US).min(target);
+                    b.advance_to(piece);
+                    if self.stop.load(Ordering::Acquire) || Instant::now() >= deadline {
+                        break;
+                    }
+                }
                 self.apply_due_faults(&mut *b);
                 let now = self.wall_us();
                 self.collect_output(&mut *b, now);

@@ -122,13 +122,20 @@ impl Default for ServeConfig {
     }
 }
 
+/// Smallest real-time [`ServeConfig::time_scale`].
+pub const MIN_TIME_SCALE: f64 = 0.01;
+/// Largest real-time [`ServeConfig::time_scale`]: the plant steps about 250 000 times a second
+/// in a release build (1 ms steps), so a larger scale could only fall behind.
+pub const MAX_TIME_SCALE: f64 = 100.0;
+
 impl ServeConfig {
     fn validate(&self) -> Result<(), ServeError> {
         if self.pacing == Pacing::Realtime {
             let time_scale = self.time_scale;
-            if !(time_scale.is_finite() && time_scale > 0.0) {
+            if !(time_scale.is_finite() && (MIN_TIME_SCALE..=MAX_TIME_SCALE).contains(&time_scale))
+            {
                 return Err(ServeError::Config(format!(
-                    "time scale {time_scale} must be positive"
+                    "time scale {time_scale} is outside {MIN_TIME_SCALE}..={MAX_TIME_SCALE}"
                 )));
             }
         }
