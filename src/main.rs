@@ -156,6 +156,13 @@ fn land(args: LandArgs) -> ExitCode {
         Ok(p) => p,
         Err(e) => return fail(e, 2),
     };
+    // A bad --plot name is a usage error before the landing, not after it.
+    if let Some(out) = &args.plot {
+        if let Err(e) = landing_gear::record::plot::check_output(out) {
+            let code = e.exit_code();
+            return fail(e, code);
+        }
+    }
     let rt = match runtime() {
         Ok(rt) => rt,
         Err(e) => {

@@ -694,7 +694,7 @@ pub fn write_image(d: &PlotData, output: &Path, size: (u32, u32)) -> Result<(), 
 
 /// Runs `plot`, reporting the file written on `out`.
 pub fn run_plot_to(args: &PlotArgs, out: &mut dyn Write) -> Result<PlotData, RecordError> {
-    image_format(&args.output)?;
+    check_output(&args.output)?;
     check_size(&args.output, args.width, args.height)?;
     check_fsr_line("--fsr-threshold", args.fsr_threshold, &args.output)?;
     check_fsr_line("--fsr-setpoint", args.fsr_setpoint, &args.output)?;
@@ -716,6 +716,26 @@ pub fn run_plot_to(args: &PlotArgs, out: &mut dyn Write) -> Result<PlotData, Rec
     )
     .map_err(|e| RecordError::io("<stdout>", e))?;
     Ok(d)
+}
+
+/// The output must end in `.png` or `.svg` and its directory must exist (checked before any
+/// reading or landing, so a typo costs nothing).
+pub fn check_output(output: &Path) -> Result<ImageFormat, RecordError> {
+    let format = image_format(output)?;
+    let dir = match output.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(RecordError::BadOutput {
+            path: output.to_path_buf(),
+            reason: format!(
+                "the output directory {} does not exist (create it first)",
+                dir.display()
+            ),
+        });
+    }
+    Ok(format)
 }
 
 /// Refuses an image size outside [`MIN_SIZE`], [`MAX_SIDE`] and [`MAX_PIXELS`] (the drawing

@@ -909,6 +909,15 @@ pub async fn run_replay_to(
     args: &ReplayArgs,
     out: &mut dyn Write,
 ) -> Result<ReplayOutcome, ReplayError> {
+    // Usage and the scenario first: a typo costs no reading of the recording.
+    if args.controller && (args.scenario.is_some() || args.output.is_some()) {
+        return Err(ReplayError::Usage(
+            "--scenario and -o go with --against sim, not with --controller".to_owned(),
+        ));
+    }
+    if let Some(name) = &args.scenario {
+        landing_gear_hil::scenario::Scenario::resolve(name)?;
+    }
     let rec = Recording::load(&args.input)?;
     if rec.cycles.is_empty() {
         return Err(ReplayError::Recording {

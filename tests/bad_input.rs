@@ -1,0 +1,746 @@
+//! The bad-input table: the built binary on bad inputs to every subcommand except the bench
+//! tools (those are `tests/bad_input_bench.rs`): `plot`, `export`, `info`, `recover`, `replay`,
+//! `land`, `run`, `sim` and main-level usage, plus damaged recordings whose readable part is
+//! used. Each case runs under a time limit (the child is killed and the case fails on a hang)
+//! and checks the exit code of the contract (README, "Exit codes"), a substring of the message
+//! and that nothing panicked.
+//!
+//! `cargo test --test bad_input -- --nocapture` prints the cases and exit codes per subcommand.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests may unwrap
+
+#[path = "record_support/mod.rs"]
+mod support;
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write as _};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use landing_gear::record::RecorderOptions;
+
+const BIN: &str = env!("CARGO_BIN_EXE_landing-gear");
+/// Wall time one case may take (a debug build on a loaded 2-core machine; every case is refused
+/// up front or reads a small file, so a case that needs this long hangs).
+const LIMIT: Duration = Duration::from_secs(30);
+
+/// One row: the group it is counted under, the arguments (`{dir}` is the scratch directory),
+/// the exit code and a substring of stdout + stderr.
+struct Case {
+    group: &'static str,
+    args: Vec<String>,
+    code: i32,
+    needle: &'static str,
+}
+
+fn case(group: &'static str, args: &str, code: i32, needle: &'static str) -> Case {
+    Case {
+        group,
+        args: args.split_whitespace().map(str::to_owned).collect(),
+        code,
+        needle,
+    }
+}
+
+/// What one run gave.
+struct Ran {
+    code: Option<i32>,
+    text: String,
+    hung: bool,
+}
+
+fn run(args: &[String]) -> Ran {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("LANDING_GEAR_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Drain both pipes on threads so a chatty child cannot block on a full pipe.
+    let mut out = child.stdout.take().unwrap();
+    let mut err = child.stderr.take().unwrap();
+    let t_out = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = out.read_to_string(&mut s);
+        s
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let start = Instant::now();
+    let (code, hung) = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break (status.code(), false);
+        }
+        if start.elapsed() > LIMIT {
+            let _ = child.kill();
+            let _ = child.wait();
+            break (None, true);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let text = t_out.join().unwrap() + &t_err.join().unwrap();
+    Ran { code, text, hung }
+}
+
+/// The damaged and non-recording inputs every reading tool is tried on.
+fn write_fixtures(dir: &Path) {
+    let good = dir.join("good.mcap");
+    support::write_landing(&good, RecorderOptions::default(), true);
+    let bytes = std::fs::read(&good).unwrap();
+    std::fs::write(dir.join("half.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::write(dir.join("cut10.mcap"), &bytes[..bytes.len() - 10]).unwrap();
+    std::fs::write(dir.join("magic.mcap"), &bytes[..8]).unwrap();
+    std::fs::write(dir.join("empty.mcap"), b"").unwrap();
+    std::fs::write(dir.join("text.mcap"), b"hello, this is not a recording\n").unwrap();
+    // Deterministic "random" bytes (an LCG): no magic, no structure.
+    let mut x: u32 = 12345;
+    let random: Vec<u8> = (0..4096)
+        .map(|_| {
+            x = x.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+            (x >> 16) as u8
+        })
+        .collect();
+    std::fs::write(dir.join("random.mcap"), random).unwrap();
+    // The MCAP magic, then garbage: readable header, no record.
+    let mut garbage = bytes[..8].to_vec();
+    garbage.extend_from_slice(&[0xEE; 64]);
+    std::fs::write(dir.join("garbage.mcap"), garbage).unwrap();
+    std::fs::create_dir_all(dir.join("adir")).unwrap();
+    std::fs::write(dir.join("bad.toml"), "[servos\nids = [1, 2]\n").unwrap();
+    std::fs::write(dir.join("scen_bad.toml"), "name = \"x\"\n[run\n").unwrap();
+
+    // A real (short) lockstep landing for replay: its configuration metadata is the daemon's.
+    let flat = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/flat.toml");
+    let text = std::fs::read_to_string(flat).unwrap();
+    assert!(text.contains("duration_s = 20.0"), "flat.toml changed");
+    let short = dir.join("short_flat.toml");
+    std::fs::write(
+        &short,
+        text.replace("duration_s = 20.0", "duration_s = 3.0"),
+    )
+    .unwrap();
+    let land = dir.join("land.mcap");
+    let ran = run(&[
+        "land".to_owned(),
+        "--scenario".to_owned(),
+        short.display().to_string(),
+        "--record".to_owned(),
+        land.display().to_string(),
+    ]);
+    assert!(!ran.hung && land.exists(), "{}", ran.text);
+    let bytes = std::fs::read(&land).unwrap();
+    std::fs::write(dir.join("land_half.mcap"), &bytes[..bytes.len() * 3 / 4]).unwrap();
+}
+
+/// The not-an-MCAP inputs: (file, message).
+const NOT_RECORDINGS: [(&str, &str); 6] = [
+    ("{dir}/missing.mcap", "No such file"),
+    ("{dir}/empty.mcap", "empty file"),
+    ("{dir}/text.mcap", "not an MCAP file"),
+    ("{dir}/random.mcap", "not an MCAP file"),
+    ("{dir}/adir", "a directory"),
+    ("{dir}/garbage.mcap", "unreadable"),
+];
+
+fn table() -> Vec<Case> {
+    let mut t = vec![
+        // Main-level usage.
+        case("main", "bogus", 2, "unrecognized subcommand"),
+        case("main", "--bogus", 2, "unexpected argument"),
+        case("main", "help bogus", 2, "unrecognized subcommand"),
+        case("main", "--version", 0, "landing-gear"),
+        case("main", "--help", 0, "Exit codes (every subcommand)"),
+        case("main", "land --bogus", 2, "unexpected argument"),
+        case("main", "info", 2, "required"),
+        case("main", "plot", 2, "required"),
+        case("main", "export", 2, "required"),
+        case("main", "recover", 2, "required"),
+        case("main", "replay", 2, "required"),
+    ];
+    // Every subcommand's --help states the contract (bench tools' included).
+    for sub in [
+        "land", "run", "sim", "plot", "export", "info", "recover", "replay", "ports", "scan",
+        "ping", "read", "write", "torque", "monitor", "eeprom", "latency",
+    ] {
+        t.push(case(
+            "help",
+            &format!("{sub} --help"),
+            0,
+            "4 tipped or body contact",
+        ));
+    }
+
+    // plot
+    t.extend([
+        case("plot", "plot {dir}/good.mcap", 2, "--output"),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.jpg",
+            2,
+            ".png or .svg",
+        ),
+        case("plot", "plot {dir}/good.mcap -o {dir}/x", 2, ".png or .svg"),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/adir/",
+            2,
+            ".png or .svg",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/nodir/x.png",
+            2,
+            "does not exist",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width 0 --height 0",
+            2,
+            "too small",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width 299",
+            2,
+            "too small",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --height 399",
+            2,
+            "too small",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width 100000 --height 100000",
+            2,
+            "too large",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width 38000 --height 38000",
+            2,
+            "too large",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width 8192 --height 8192",
+            2,
+            "at most 33554432 pixels",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width 8193",
+            2,
+            "too large",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width -5",
+            2,
+            "unexpected argument",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width abc",
+            2,
+            "invalid value",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --width 1e3",
+            2,
+            "invalid value",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --fsr-threshold NaN",
+            2,
+            "0..=4095",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --fsr-setpoint=-1",
+            2,
+            "0..=4095",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --fsr-threshold 1e9",
+            2,
+            "0..=4095",
+        ),
+        case(
+            "plot",
+            "plot {dir}/good.mcap -o {dir}/x.png --fsr-setpoint x",
+            2,
+            "invalid value",
+        ),
+        case(
+            "plot",
+            "plot {dir}/magic.mcap -o {dir}/x.png",
+            2,
+            "no message could be read",
+        ),
+        case(
+            "plot",
+            "plot {dir}/half.mcap -o {dir}/half.png",
+            0,
+            "truncated at byte",
+        ),
+        case(
+            "plot",
+            "plot {dir}/cut10.mcap -o {dir}/cut10.svg",
+            0,
+            "no message is lost",
+        ),
+    ]);
+    for (file, msg) in NOT_RECORDINGS {
+        t.push(case(
+            "plot",
+            &format!("plot {file} -o {{dir}}/y.png"),
+            2,
+            msg,
+        ));
+    }
+
+    // export
+    t.extend([
+        case("export", "export {dir}/good.mcap", 2, "--output"),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/e.csv --channel /nope",
+            2,
+            "no channel named \"/nope\" (channels: /bus, /controller/state",
+        ),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/e.csv --channel",
+            2,
+            "a value is required",
+        ),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/e.csv --channel estimate",
+            2,
+            "/estimate",
+        ),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/nodir/x.csv",
+            2,
+            "does not exist",
+        ),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/nodir/x.csv --channel /estimate",
+            2,
+            "nodir does not exist",
+        ),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/nodir/",
+            2,
+            "does not exist",
+        ),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/adir --channel /estimate",
+            2,
+            "is a directory",
+        ),
+        case(
+            "export",
+            "export {dir}/magic.mcap -o {dir}/m.csv",
+            2,
+            "no JSON messages",
+        ),
+        case(
+            "export",
+            "export {dir}/half.mcap -o {dir}/h.csv",
+            0,
+            "truncated at byte",
+        ),
+        case(
+            "export",
+            "export {dir}/half.mcap -o {dir}/h.csv --channel /estimate",
+            0,
+            "channels still recording at the cut",
+        ),
+        case(
+            "export",
+            "export {dir}/cut10.mcap -o {dir}/c.csv",
+            0,
+            "summary/footer",
+        ),
+        case(
+            "export",
+            "export {dir}/good.mcap -o {dir}/ok.csv --bogus",
+            2,
+            "unexpected argument",
+        ),
+    ]);
+    for (file, msg) in NOT_RECORDINGS {
+        t.push(case(
+            "export",
+            &format!("export {file} -o {{dir}}/z.csv"),
+            2,
+            msg,
+        ));
+    }
+
+    // info
+    t.extend([
+        case("info", "info {dir}/good.mcap", 0, "state:      complete"),
+        case(
+            "info",
+            "info {dir}/half.mcap",
+            0,
+            "DAMAGED: truncated at byte",
+        ),
+        case("info", "info {dir}/half.mcap", 0, "messages after"),
+        case("info", "info {dir}/cut10.mcap", 0, "DAMAGED: data complete"),
+        case(
+            "info",
+            "info {dir}/magic.mcap",
+            2,
+            "no message could be read",
+        ),
+        case(
+            "info",
+            "info {dir}/good.mcap {dir}/half.mcap",
+            2,
+            "unexpected argument",
+        ),
+        case(
+            "info",
+            "info {dir}/good.mcap --json",
+            2,
+            "unexpected argument",
+        ),
+    ]);
+    for (file, msg) in NOT_RECORDINGS {
+        t.push(case("info", &format!("info {file}"), 2, msg));
+    }
+
+    // recover
+    t.extend([
+        case("recover", "recover {dir}/half.mcap", 2, "--output"),
+        case(
+            "recover",
+            "recover {dir}/half.mcap -o {dir}/half.mcap",
+            2,
+            "must not be the input",
+        ),
+        case(
+            "recover",
+            "recover {dir}/half.mcap -o {dir}/adir/../half.mcap",
+            2,
+            "must not be the input",
+        ),
+        case(
+            "recover",
+            "recover {dir}/half.mcap -o {dir}/nodir/f.mcap",
+            2,
+            "No such file",
+        ),
+        case(
+            "recover",
+            "recover {dir}/magic.mcap -o {dir}/m2.mcap",
+            2,
+            "nothing to recover",
+        ),
+        case(
+            "recover",
+            "recover {dir}/half.mcap -o {dir}/fixed.mcap",
+            0,
+            "truncated at byte",
+        ),
+        case(
+            "recover",
+            "recover {dir}/cut10.mcap -o {dir}/fixed10.mcap",
+            0,
+            "recovered",
+        ),
+        case(
+            "recover",
+            "recover {dir}/good.mcap -o {dir}/copy.mcap",
+            0,
+            "complete file",
+        ),
+    ]);
+    for (file, msg) in NOT_RECORDINGS {
+        t.push(case(
+            "recover",
+            &format!("recover {file} -o {{dir}}/r.mcap"),
+            2,
+            msg,
+        ));
+    }
+
+    // replay
+    t.extend([
+        case("replay", "replay {dir}/land.mcap", 2, "required"),
+        case(
+            "replay",
+            "replay {dir}/land.mcap --against sim --controller",
+            2,
+            "cannot be used",
+        ),
+        case(
+            "replay",
+            "replay {dir}/land.mcap --against moon",
+            2,
+            "invalid value",
+        ),
+        case(
+            "replay",
+            "replay {dir}/land.mcap --controller --scenario flat",
+            2,
+            "--against",
+        ),
+        case(
+            "replay",
+            "replay {dir}/land.mcap --controller -o {dir}/r.mcap",
+            2,
+            "--against",
+        ),
+        case(
+            "replay",
+            "replay {dir}/land.mcap --against sim --scenario moon",
+            2,
+            "moon",
+        ),
+        case(
+            "replay",
+            "replay {dir}/land.mcap --against sim --scenario {dir}/missing.toml",
+            2,
+            "missing.toml",
+        ),
+        case(
+            "replay",
+            "replay {dir}/magic.mcap --controller",
+            2,
+            "no /goals messages",
+        ),
+        case(
+            "replay",
+            "replay {dir}/good.mcap --controller",
+            2,
+            "config metadata",
+        ),
+        case(
+            "replay",
+            "replay {dir}/land_half.mcap --controller",
+            0,
+            "truncated at byte",
+        ),
+        case(
+            "replay",
+            "replay {dir}/land.mcap --controller",
+            0,
+            "0 with different goals",
+        ),
+    ]);
+    for (file, msg) in NOT_RECORDINGS {
+        t.push(case(
+            "replay",
+            &format!("replay {file} --controller"),
+            2,
+            msg,
+        ));
+    }
+
+    // land: every refusal comes before the landing starts.
+    t.extend([
+        case("land", "land --scenario moon", 2, "moon"),
+        case(
+            "land",
+            "land --scenario {dir}/missing.toml",
+            2,
+            "missing.toml",
+        ),
+        case(
+            "land",
+            "land --scenario {dir}/scen_bad.toml",
+            2,
+            "scen_bad.toml",
+        ),
+        case("land", "land --scenario {dir}/adir", 2, "adir"),
+        case("land", "land --controller foo", 2, "invalid value"),
+        case("land", "land --rate 0", 2, "1..=1000"),
+        case("land", "land --rate 5000", 2, "1..=1000"),
+        case("land", "land --rate -1", 2, "unexpected argument"),
+        case("land", "land --rate abc", 2, "invalid value"),
+        case("land", "land --rate 99999999999", 2, "invalid value"),
+        case("land", "land --seed -1", 2, "a seed is a whole number"),
+        case("land", "land --seed 1.5", 2, "a seed is a whole number"),
+        case(
+            "land",
+            "land --seed 99999999999999999999999",
+            2,
+            "a seed is a whole number",
+        ),
+        case(
+            "land",
+            "land --config {dir}/missing.toml",
+            2,
+            "missing.toml",
+        ),
+        case("land", "land --config {dir}/bad.toml", 2, "bad.toml"),
+        case("land", "land --config {dir}/adir", 2, "adir"),
+        case("land", "land --faults junk", 2, "--faults"),
+        case("land", "land --faults drop=2", 2, "--faults"),
+        case("land", "land --plot {dir}/x.jpg", 2, ".png or .svg"),
+        case("land", "land --plot {dir}/nodir/x.png", 2, "does not exist"),
+    ]);
+
+    // run: configuration and usage before any port is opened; then the ports.
+    t.extend([
+        case("run", "run --config {dir}/missing.toml", 2, "missing.toml"),
+        case("run", "run --config {dir}/bad.toml", 2, "bad.toml"),
+        case("run", "run --config {dir}/adir", 2, "adir"),
+        case("run", "run --rate 0", 2, "1..=1000"),
+        case("run", "run --rate 2000", 2, "1..=1000"),
+        case("run", "run --rate x", 2, "invalid value"),
+        case(
+            "run",
+            "run --telemetry /dev/null --single-link /dev/null",
+            2,
+            "cannot be used",
+        ),
+        case("run", "run --bogus", 2, "unexpected argument"),
+        case(
+            "run",
+            "run --bus {dir}/no-bus --telemetry {dir}/no-telemetry",
+            3,
+            "no-",
+        ),
+    ]);
+
+    // sim: every number bounded, before any pty is made.
+    t.extend([
+        case(
+            "sim",
+            "sim --realtime --time-scale 1e8 --duration 2",
+            2,
+            "0.01..=100",
+        ),
+        case("sim", "sim --time-scale 0", 2, "0.01..=100"),
+        case("sim", "sim --time-scale -1", 2, "0.01..=100"),
+        case("sim", "sim --time-scale NaN", 2, "0.01..=100"),
+        case("sim", "sim --time-scale inf", 2, "0.01..=100"),
+        case("sim", "sim --time-scale fast", 2, "is not a number"),
+        case("sim", "sim --duration -1", 2, "0..=86400"),
+        case("sim", "sim --duration NaN", 2, "0..=86400"),
+        case("sim", "sim --duration 1e9", 2, "0..=86400"),
+        case("sim", "sim --duration soon", 2, "not a number of seconds"),
+        case("sim", "sim --seed -1", 2, "a seed is a whole number"),
+        case("sim", "sim --seed abc", 2, "a seed is a whole number"),
+        case("sim", "sim --baud 0", 2, "baud"),
+        case("sim", "sim --baud 3", 2, "cannot be set on a Dynamixel"),
+        case("sim", "sim --baud abc", 2, "not a baud rate"),
+        case("sim", "sim --scenario moon", 2, "moon"),
+        case(
+            "sim",
+            "sim --scenario {dir}/missing.toml",
+            2,
+            "missing.toml",
+        ),
+        case(
+            "sim",
+            "sim --scenario {dir}/scen_bad.toml",
+            2,
+            "scen_bad.toml",
+        ),
+        case("sim", "sim --faults junk", 2, "--faults"),
+        case("sim", "sim --lockstep --realtime", 2, "cannot be used"),
+        case(
+            "sim",
+            "sim --arrangement split --single-link {dir}/l",
+            2,
+            "single arrangement",
+        ),
+        case("sim", "sim --arrangement ring", 2, "invalid value"),
+        case(
+            "sim",
+            "sim --single-link {dir}/l --bus-link {dir}/b",
+            2,
+            "cannot be used",
+        ),
+    ]);
+    t
+}
+
+#[test]
+fn every_bad_input_gets_its_exit_code_and_a_clear_message() {
+    let dir = support::scratch("bad-input");
+    write_fixtures(&dir.join(""));
+    let dir_s = dir
+        .join("")
+        .to_str()
+        .unwrap()
+        .trim_end_matches('/')
+        .to_owned();
+    let cases = table();
+    assert!(cases.len() >= 100, "{} cases", cases.len());
+
+    let mut failures = Vec::new();
+    // Per group: cases and how often each exit code was seen.
+    let mut summary: BTreeMap<&str, (usize, BTreeMap<String, usize>)> = BTreeMap::new();
+    for c in &cases {
+        let args: Vec<String> = c.args.iter().map(|a| a.replace("{dir}", &dir_s)).collect();
+        let ran = run(&args);
+        let shown = args.join(" ");
+        let seen = match (ran.hung, ran.code) {
+            (true, _) => "hang".to_owned(),
+            (false, Some(code)) => code.to_string(),
+            (false, None) => "signal".to_owned(),
+        };
+        let entry = summary.entry(c.group).or_default();
+        entry.0 += 1;
+        *entry.1.entry(seen.clone()).or_default() += 1;
+        let mut why = Vec::new();
+        if ran.hung {
+            why.push(format!("no exit within {LIMIT:?} (killed)"));
+        } else if ran.code != Some(c.code) {
+            why.push(format!("exit {seen}, expected {}", c.code));
+        }
+        if !ran.text.contains(c.needle) {
+            why.push(format!("no {:?} in the output", c.needle));
+        }
+        if ran.text.contains("panicked") {
+            why.push("panicked".to_owned());
+        }
+        if !why.is_empty() {
+            failures.push(format!(
+                "`landing-gear {shown}`: {}\n---\n{}\n---",
+                why.join("; "),
+                ran.text.trim()
+            ));
+        }
+    }
+    let mut report = format!("bad-input table: {} cases\n", cases.len());
+    for (group, (n, codes)) in &summary {
+        let codes: Vec<String> = codes.iter().map(|(c, k)| format!("{c}: {k}")).collect();
+        report.push_str(&format!(
+            "  {group:<8} {n:>3} cases, exit codes {}\n",
+            codes.join(", ")
+        ));
+    }
+    // Straight to stdout: shown with --nocapture.
+    let _ = std::io::stdout().write_all(report.as_bytes());
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases failed:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}
