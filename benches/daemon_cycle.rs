@@ -5,6 +5,7 @@
 //! Reported as time per cycle; cycles per second = 1 / that. The physical ceiling for 8 goals and
 //! 8 reads at 1 Mbps with Return Delay Time 0 is about 625 Hz (1.6 ms of wire time per cycle).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a bench stops on a broken set-up
 use std::sync::Arc;
 use std::time::Duration;
 

@@ -2,7 +2,7 @@
 //! low-latency tuning, raw mode, errors naming the path, and the bus master over a pty.
 
 #![cfg(target_os = "linux")]
-#![allow(clippy::unwrap_used, clippy::panic)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests may unwrap
 
 use std::sync::Arc;
 use std::time::Duration;

@@ -6,6 +6,7 @@
 //! nothing but the feet touching the ground; super-twisting must land safely. The attitude is the
 //! plant's ground truth, not the daemon's estimate.
 
+#![allow(clippy::expect_used)] // tests may stop on a broken set-up
 use landing_gear::controller::AttitudeLaw;
 use landing_gear::land::{land, LandOptions, LandSummary};
 

@@ -6,7 +6,7 @@
 //! cycle, bus packets through its tap in between), at a 1 kHz virtual rate, as fast as the
 //! machine goes. A counting global allocator counts allocations per thread, so the writer
 //! thread's work does not count against the control thread.
-#![allow(clippy::unwrap_used, clippy::panic)] // tests may unwrap
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests may unwrap
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

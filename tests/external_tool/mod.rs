@@ -13,18 +13,32 @@ use std::process::Command;
 
 /// True when the environment says this is CI.
 pub fn under_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !matches!(v.trim(), "" | "0" | "false"))
+    ci_value_means_ci(std::env::var("CI").ok().as_deref())
+}
+
+/// The rule on the value of `CI`: unset, empty, `0` and `false` mean a developer's machine.
+pub fn ci_value_means_ci(value: Option<&str>) -> bool {
+    value.is_some_and(|v| !matches!(v.trim(), "" | "0" | "false"))
 }
 
 /// What a test does when `tool` is missing (`why`: what the probe said): under CI it panics
 /// with the install command; locally it says SKIPPED on stderr (libtest captures `eprintln!`,
 /// and a skip must be seen) and returns, so the caller returns too.
 pub fn missing(test: &str, tool: &str, install: &str, why: &str) {
+    if let Err(msg) = decide(under_ci(), test, tool, install, why) {
+        panic!("{msg}");
+    }
+}
+
+/// [`missing`]'s decision: `Ok` after saying SKIPPED (not CI), `Err` with the failure message
+/// under CI.
+pub fn decide(ci: bool, test: &str, tool: &str, install: &str, why: &str) -> Result<(), String> {
     let msg = format!("{test}: {tool} is not available ({why}); install it with `{install}`");
-    if under_ci() {
-        panic!("{msg} (required under CI)");
+    if ci {
+        return Err(format!("{msg} (required under CI)"));
     }
     let _ = writeln!(std::io::stderr(), "\n*** SKIPPED {msg} ***\n");
+    Ok(())
 }
 
 /// Runs `probe` (program, then arguments); true when it exits 0. Otherwise [`missing`] decides:
