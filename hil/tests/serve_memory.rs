@@ -151,7 +151,8 @@ fn time_scale_runs_simulated_time_faster_than_the_wall() {
 
 #[test]
 fn invalid_time_scale_is_rejected() {
-    for scale in [0.0, -1.0, f64::NAN] {
+    // 1e8: beyond what the plant can follow (it used to be accepted and spin).
+    for scale in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e8, 0.001] {
         let config = ServeConfig {
             pacing: Pacing::Realtime,
             time_scale: scale,
