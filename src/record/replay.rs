@@ -107,6 +107,23 @@ pub enum ReplayError {
     Output(#[source] std::io::Error),
 }
 
+impl ReplayError {
+    /// The process exit code (the CLI contract): 2 for a bad argument, recording, configuration
+    /// or scenario; 3 when the simulator, its ptys or the links over them fail.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Record(e) => e.exit_code(),
+            Self::Recording { .. }
+            | Self::Usage(_)
+            | Self::Config(_)
+            | Self::Core(_)
+            | Self::Scenario(_)
+            | Self::Output(_) => 2,
+            Self::Sim(_) | Self::Transport(_) | Self::Bus(_) | Self::Telemetry(_) => 3,
+        }
+    }
+}
+
 /// What to replay against.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ReplayTarget {
@@ -892,6 +909,15 @@ pub async fn run_replay_to(
     args: &ReplayArgs,
     out: &mut dyn Write,
 ) -> Result<ReplayOutcome, ReplayError> {
+    // Usage and the scenario first: a typo costs no reading of the recording.
+    if args.controller && (args.scenario.is_some() || args.output.is_some()) {
+        return Err(ReplayError::Usage(
+            "--scenario and -o go with --against sim, not with --controller".to_owned(),
+        ));
+    }
+    if let Some(name) = &args.scenario {
+        landing_gear_hil::scenario::Scenario::resolve(name)?;
+    }
     let rec = Recording::load(&args.input)?;
     if rec.cycles.is_empty() {
         return Err(ReplayError::Recording {
