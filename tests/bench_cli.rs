@@ -474,7 +474,14 @@ async fn a_silent_servo_is_named() {
     assert!(text.contains("servo 5 did not answer"), "{text}");
     assert!(matches!(r, Err(BenchError::Timeout { id: 5, .. })), "{r:?}");
     assert_eq!(truth(&sim, 4, &reg::TORQUE_ENABLE), 1);
-    let text = bench_ok(&port, &["scan", "--port", "{port}", "--ids", "1-8"]).await;
+    // --ids names the servos expected: the silent one fails the scan (exit 1).
+    let (r, text) = bench(&port, &["scan", "--port", "{port}", "--ids", "1-8"]).await;
+    let e = r.unwrap_err();
+    assert_eq!(e.exit_code(), 1, "{e}");
+    assert!(
+        e.to_string().contains("expected servo 5 did not answer"),
+        "{e}"
+    );
     assert!(
         text.contains("found 7 servos (IDs 1, 2, 3, 4, 6, 7, 8)"),
         "{text}"
@@ -488,7 +495,7 @@ async fn scan_and_read_survive_byte_corruption() {
     let port = bus_path(&sim);
     let mut reports = String::new();
 
-    let text = bench_ok(&port, &["scan", "--port", "{port}", "--ids", "0-20"]).await;
+    let text = bench_ok(&port, &["scan", "--port", "{port}", "--ids", "1-8"]).await;
     assert!(
         text.contains("found 8 servos (IDs 1, 2, 3, 4, 5, 6, 7, 8)"),
         "{text}"
@@ -540,7 +547,7 @@ fn the_binary_scans_the_simulator() {
     let sim = sim("");
     let port = bus_path(&sim);
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_landing-gear"))
-        .args(["scan", "--port", &port, "--ids", "1-10"])
+        .args(["scan", "--port", &port, "--ids", "1-8"])
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
@@ -550,6 +557,13 @@ fn the_binary_scans_the_simulator() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(text.contains("found 8 servos"), "{text}");
+    // Expected IDs 9 and 10 are not there: the answer is no.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_landing-gear"))
+        .args(["scan", "--port", &port, "--ids", "1-10"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected servos 9-10 did not answer"));
     // A usage error exits 2, a silent servo 1.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_landing-gear"))
         .args(["write", "--port", &port, "1", "goal_position", "5000"])
@@ -562,4 +576,182 @@ fn the_binary_scans_the_simulator() {
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("servo 42 did not answer"));
+}
+
+#[tokio::test]
+async fn an_echoing_adapter_is_named_not_taken_for_servos() {
+    // The adapter sends our own bytes back before each reply (half duplex, no suppression).
+    let sim = sim("echo");
+    let port = bus_path(&sim);
+    let (r, text) = bench(&port, &["scan", "--port", "{port}", "--ids", "0-20"]).await;
+    let e = r.unwrap_err();
+    assert!(matches!(e, BenchError::Bus(BusError::Echo { .. })), "{e:?}");
+    assert_eq!(e.exit_code(), 3);
+    let msg = e.to_string();
+    assert!(
+        msg.contains("echoes") && msg.contains("--echo-cancel"),
+        "{msg}"
+    );
+    assert!(!text.contains("found"), "{text}");
+    // ID 200 does not exist: its PING's echo is no answer.
+    let (r, _) = bench(&port, &["ping", "--port", "{port}", "200"]).await;
+    assert!(r.unwrap_err().to_string().contains("--echo-cancel"));
+    // A READ's echo decodes as the angle-limit bit: it must be named as the echo instead.
+    let (r, _) = bench(&port, &["read", "--port", "{port}", "1", "cw_angle_limit"]).await;
+    let msg = r.unwrap_err().to_string();
+    assert!(
+        msg.contains("echoes") && !msg.contains("angle limit"),
+        "{msg}"
+    );
+
+    // With echo cancelling the same bus works.
+    let text = bench_ok(
+        &port,
+        &["scan", "--port", "{port}", "--ids", "1-8", "--echo-cancel"],
+    )
+    .await;
+    assert!(
+        text.contains("found 8 servos (IDs 1, 2, 3, 4, 5, 6, 7, 8)"),
+        "{text}"
+    );
+    let (r, t) = bench(&port, &["ping", "--port", "{port}", "--echo-cancel", "200"]).await;
+    assert!(
+        matches!(r, Err(BenchError::Timeout { id: 200, .. })),
+        "{r:?} {t}"
+    );
+    let text = bench_ok(
+        &port,
+        &[
+            "read",
+            "--port",
+            "{port}",
+            "--echo-cancel",
+            "1",
+            "cw_angle_limit",
+        ],
+    )
+    .await;
+    assert!(text.contains("cw_angle_limit = 611"), "{text}");
+}
+
+#[tokio::test]
+async fn scan_misses_no_servo_on_a_bus_dropping_5_percent_of_bytes() {
+    // 5 % of bytes lost each way: about 46 % of PING exchanges (12 bytes) fail, which four
+    // attempts per ID (the old noise-triggered passes) miss one servo in 20 times.
+    let sim = sim("drop=0.05");
+    let port = bus_path(&sim);
+    for run in 0..6 {
+        let (r, text) = bench(&port, &["scan", "--port", "{port}", "--ids", "1-8"]).await;
+        assert!(r.is_ok(), "run {run}: {r:?}\n{text}");
+        assert!(
+            text.contains("found 8 servos (IDs 1, 2, 3, 4, 5, 6, 7, 8)"),
+            "run {run}:\n{text}"
+        );
+    }
+    assert!(sim.counters().bus.dropped > 0);
+}
+
+#[tokio::test]
+async fn angle_limit_writes_refuse_inverted_limits() {
+    let sim = sim("");
+    let port = bus_path(&sim);
+    // Servo 1 (LF hip) holds 611..963: CW 1000 would sit above CCW.
+    for (register, value) in [("cw_angle_limit", "1000"), ("ccw_angle_limit", "600")] {
+        let (r, _) = bench(&port, &["write", "--port", "{port}", "1", register, value]).await;
+        let e = r.unwrap_err();
+        assert_eq!(e.exit_code(), 2, "{e}");
+        assert!(e.to_string().contains("would invert"), "{e}");
+    }
+    assert_eq!(truth(&sim, 1, &reg::CW_ANGLE_LIMIT), 611);
+    assert_eq!(truth(&sim, 1, &reg::CCW_ANGLE_LIMIT), 963);
+    // Tightening within the other limit is written.
+    bench_ok(
+        &port,
+        &["write", "--port", "{port}", "1", "cw_angle_limit", "620"],
+    )
+    .await;
+    assert_eq!(truth(&sim, 1, &reg::CW_ANGLE_LIMIT), 620);
+}
+
+#[tokio::test]
+async fn with_a_config_goals_and_limits_stay_inside_its_joint_limits() {
+    let sim = sim("");
+    let port = bus_path(&sim);
+    // The configuration narrows servo 1 (EEPROM 611..963) to 650..900.
+    let source = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/prototype.toml"
+    ))
+    .unwrap()
+    .replace(
+        "cw_limit = [611, 51, 61, 512, 611, 51, 61, 512]",
+        "cw_limit = [650, 51, 61, 512, 611, 51, 61, 512]",
+    )
+    .replace(
+        "ccw_limit = [963, 512, 413, 973, 963, 512, 413, 973]",
+        "ccw_limit = [900, 512, 413, 973, 963, 512, 413, 973]",
+    );
+    let dir = std::env::temp_dir().join(format!("lg-bench-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("narrow.toml");
+    std::fs::write(&cfg, source).unwrap();
+    let cfg = cfg.to_str().unwrap();
+    let goal_before = truth(&sim, 1, &reg::GOAL_POSITION);
+    for (register, value, bound) in [
+        ("goal_position", "620", "650..=900"),
+        ("goal_position", "950", "650..=900"),
+        ("cw_angle_limit", "640", "650..=1023"),
+        ("ccw_angle_limit", "950", "0..=900"),
+    ] {
+        let (r, _) = bench(
+            &port,
+            &[
+                "write", "--port", "{port}", "--config", cfg, "1", register, value,
+            ],
+        )
+        .await;
+        let e = r.unwrap_err();
+        assert_eq!(e.exit_code(), 2, "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains(bound) && msg.contains("joint limits for servo 1"),
+            "{msg}"
+        );
+    }
+    assert_eq!(truth(&sim, 1, &reg::GOAL_POSITION), goal_before);
+    assert_eq!(truth(&sim, 1, &reg::CW_ANGLE_LIMIT), 611);
+    assert_eq!(truth(&sim, 1, &reg::CCW_ANGLE_LIMIT), 963);
+    // Inside the configuration's limits: written.
+    bench_ok(
+        &port,
+        &[
+            "write",
+            "--port",
+            "{port}",
+            "--config",
+            cfg,
+            "1",
+            "goal_position",
+            "700",
+        ],
+    )
+    .await;
+    assert_eq!(truth(&sim, 1, &reg::GOAL_POSITION), 700);
+    // An ID the configuration does not have is a usage error.
+    let (r, _) = bench(
+        &port,
+        &[
+            "write",
+            "--port",
+            "{port}",
+            "--config",
+            cfg,
+            "9",
+            "goal_position",
+            "700",
+        ],
+    )
+    .await;
+    assert_eq!(r.unwrap_err().exit_code(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
 }

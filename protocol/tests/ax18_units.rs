@@ -150,3 +150,33 @@ fn voltage_temperature_delay_baud() {
     assert_eq!(bps_to_baud_code(0), None);
     assert_eq!(bps_to_baud_code(3_000_000), None);
 }
+
+#[test]
+fn only_the_ax18a_baud_table_is_accepted() {
+    // AX-18A e-manual, Baud Rate (address 4): values 1, 3, 4, 7, 9, 16, 34, 103, 207 with
+    // target rates 1M, 500k, 400k, 250k, 200k, 115200, 57600, 19200, 9600.
+    let table = [
+        (1u8, 1_000_000u32),
+        (3, 500_000),
+        (4, 400_000),
+        (7, 250_000),
+        (9, 200_000),
+        (16, 115_200),
+        (34, 57_600),
+        (103, 19_200),
+        (207, 9_600),
+    ];
+    for (code, bps) in table {
+        assert_eq!(ax18_baud_code(bps), Some(code), "{bps}");
+        // The rate the value really gives is the same setting.
+        assert_eq!(ax18_baud_code(baud_code_to_bps(code)), Some(code));
+    }
+    // Rates a Dynamixel register value can give, but that the table does not list.
+    for bps in [666_666u32, 2_000_000, 12_345, 300_000, 0, 115_000] {
+        assert_eq!(ax18_baud_code(bps), None, "{bps}");
+    }
+    assert_eq!(
+        ax18_baud_list(),
+        "1000000, 500000, 400000, 250000, 200000, 115200, 57600, 19200, 9600"
+    );
+}

@@ -8,8 +8,7 @@ use crate::config::ConfigError;
 use crate::transport::TransportError;
 
 /// Everything a bench command can fail with. [`exit_code`](Self::exit_code) maps it to the
-/// process exit status: 2 for a wrong command line (the user can fix the invocation), 1 for
-/// everything the bus, the device or the servos did.
+/// process exit status.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     /// A malformed argument (ID list, baud list, value).
@@ -96,8 +95,10 @@ pub enum BenchError {
 }
 
 impl BenchError {
-    /// Process exit status: 2 for usage errors (bad arguments, refused writes, bad config),
-    /// 1 for everything else.
+    /// Process exit status, the CLI's contract: 2 for usage errors (bad arguments, refused
+    /// writes, bad config); 1 when the command ran and the answer is no (a servo that does not
+    /// answer, a difference found); 3 for the hardware or the port (the device cannot be
+    /// opened, corrupt or echoed replies, a closed link, sysfs, the report's output).
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::Usage(_)
@@ -106,7 +107,12 @@ impl BenchError {
             | Self::OutOfRange { .. }
             | Self::Refused(_)
             | Self::Config(_) => 2,
-            _ => 1,
+            Self::Timeout { .. } | Self::Check(_) => 1,
+            Self::Transport(_)
+            | Self::Bus(_)
+            | Self::Sysfs { .. }
+            | Self::Ports(_)
+            | Self::Output(_) => 3,
         }
     }
 

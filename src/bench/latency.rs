@@ -263,6 +263,6 @@ mod tests {
         );
         let e = run_on(fake.root.join("dev/ttyUSB9"), false, &fake.sys()).unwrap_err();
         assert!(e.to_string().contains("no such serial device"), "{e}");
-        assert_eq!(e.exit_code(), 1);
+        assert_eq!(e.exit_code(), 3, "a missing port is a port error");
     }
 }

@@ -84,9 +84,15 @@ pub struct BusArgs {
     /// [default: 2 x the FTDI latency timer + 2, or 5 for other adapters].
     #[arg(long, value_name = "MS")]
     pub timeout_ms: Option<f64>,
-    /// Extra attempts after a lost or corrupt exchange.
-    #[arg(long, value_name = "N", default_value_t = 3)]
+    /// Extra attempts after a lost or corrupt exchange (0..=10).
+    #[arg(long, value_name = "N", default_value_t = 3,
+          value_parser = clap::value_parser!(u8).range(0..=10))]
     pub retries: u8,
+    /// The adapter echoes what it sends (a half-duplex adapter without echo suppression):
+    /// drop our own request bytes from what comes back. Without it an echo is detected and
+    /// named, never taken for a reply.
+    #[arg(long)]
+    pub echo_cancel: bool,
 }
 
 /// `landing-gear ports`.
@@ -102,9 +108,13 @@ pub struct ScanArgs {
     /// Baud rates to try: a list (`1000000,57600`, `1M`) or `all` (every AX rate).
     #[arg(long, value_name = "LIST", default_value = "1000000")]
     pub baud: BaudList,
-    /// IDs to try: `0-253`, `1-8`, `1,3,5`.
-    #[arg(long, value_name = "RANGE", default_value = "0-253")]
-    pub ids: IdList,
+    /// IDs to try: `0-253`, `1-8`, `1,3,5` [default: the config's eight IDs with --config,
+    /// else 0-253]. Given, every listed ID is expected: one that does not answer exits 1.
+    #[arg(long, value_name = "RANGE")]
+    pub ids: Option<IdList>,
+    /// Daemon config whose eight servo IDs are expected (each one missing exits 1).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
 }
 
 /// `landing-gear ping`.
@@ -152,6 +162,10 @@ pub struct WriteArgs {
     pub id: u8,
     /// Register name from the control table (`goal_position`) or its address (`30`).
     pub register: String,
+    /// Daemon config: goal positions and angle limits are also refused outside its joint
+    /// limits for this servo (`[servos] cw_limit`, `ccw_limit` of the entry with this ID).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// Raw value (decimal or 0x hex), `on`/`off` for switches, or degrees for positions
     /// (`90deg`).
     #[arg(allow_hyphen_values = true)]
@@ -196,8 +210,9 @@ pub struct MonitorArgs {
     /// Servo IDs: `1-8`, `1,3,5`.
     #[arg(long, value_name = "RANGE", default_value = "1-8")]
     pub ids: IdList,
-    /// Time between refreshes, ms.
-    #[arg(long, value_name = "N", default_value_t = 200)]
+    /// Time between refreshes, ms (10..=60000).
+    #[arg(long, value_name = "N", default_value_t = 200,
+          value_parser = clap::value_parser!(u64).range(10..=60_000))]
     pub interval_ms: u64,
     /// Stop after this many tables (default: until Ctrl-C).
     #[arg(long, value_name = "N")]
@@ -288,7 +303,7 @@ impl Bus {
             status_return_level: StatusReturnLevel::All,
             timeout_padding: padding,
             retries: args.retries,
-            echo_cancel: false,
+            echo_cancel: args.echo_cancel,
             ..MasterConfig::default()
         };
         tracing::debug!(port = %args.port.display(), baud, ?padding, "bench bus opened");
@@ -442,7 +457,7 @@ mod tests {
             panic!("not scan");
         };
         assert_eq!(s.baud.rates(), &[1_000_000]);
-        assert_eq!(s.ids, IdList::range(0, 253));
+        assert_eq!(s.ids, None);
         assert_eq!(s.bus.retries, 3);
         let BenchCommand::Write(w) =
             parse(&["write", "--port", "p", "3", "goal_position", "-5"]).unwrap()

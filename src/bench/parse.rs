@@ -67,11 +67,23 @@ impl fmt::Display for IdList {
     }
 }
 
+/// Longest `--ids` argument accepted, characters: `0-253` in single IDs with commas is 913.
+const MAX_ID_LIST_CHARS: usize = 1024;
+
 impl FromStr for IdList {
     type Err = String;
 
+    /// Every ID in 0..=253, each listed once (a repeat is a typo worth pointing at), and at
+    /// most [`MAX_ID_LIST_CHARS`] characters.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let s = s.trim();
+        if s.len() > MAX_ID_LIST_CHARS {
+            return Err(format!(
+                "the ID list is {} characters long (at most {MAX_ID_LIST_CHARS}; use ranges \
+                 such as 0-253)",
+                s.len()
+            ));
+        }
         if s.eq_ignore_ascii_case("all") {
             return Ok(Self::range(0, MAX_ID));
         }
@@ -90,10 +102,14 @@ impl FromStr for IdList {
             if lo > hi {
                 return Err(format!("`{part}`: range runs backwards"));
             }
-            ids.extend(lo..=hi);
+            for id in lo..=hi {
+                if ids.contains(&id) {
+                    return Err(format!("`{s}`: ID {id} is listed twice"));
+                }
+                ids.push(id);
+            }
         }
         ids.sort_unstable();
-        ids.dedup();
         Ok(Self(ids))
     }
 }
@@ -151,8 +167,8 @@ impl FromStr for BaudList {
     }
 }
 
-/// A bus baud rate, `1000000` or `1M`/`500k` style; must be one a servo can be set to (within
-/// the 3 % a UART tolerates of `2 Mbps / (value + 1)`).
+/// A bus baud rate, `1000000` or `1M`/`500k` style; must be a rate of the AX-18A's Baud Rate
+/// table (e-manual; `units::AX18_BAUD_TABLE`), or the rate its value really gives (117647).
 pub fn parse_baud(s: &str) -> Result<u32, String> {
     let t = s.trim();
     let (digits, scale) = match t.char_indices().last() {
@@ -168,10 +184,10 @@ pub fn parse_baud(s: &str) -> Result<u32, String> {
         .filter(|v| *v <= f64::from(u32::MAX))
         .ok_or_else(|| format!("`{s}` is not a baud rate (e.g. 1000000, 1M, 57600 or all)"))?
         as u32;
-    if units::bps_to_baud_code(rate).is_none() {
+    if units::ax18_baud_code(rate).is_none() {
         return Err(format!(
-            "{rate} baud cannot be set on a Dynamixel (2 Mbps / (n + 1) within 3 %); AX rates: {}",
-            AX_BAUD_RATES.map(|r| r.to_string()).join(", ")
+            "{rate} baud is not in the AX-18A's Baud Rate table; accepted rates: {}",
+            units::ax18_baud_list()
         ));
     }
     Ok(rate)
@@ -308,7 +324,13 @@ mod tests {
     fn id_lists() {
         assert_eq!("1-8".parse::<IdList>().unwrap(), IdList::range(1, 8));
         assert_eq!("1,3,5".parse::<IdList>().unwrap().ids(), &[1, 3, 5]);
-        assert_eq!("7,1-3,2".parse::<IdList>().unwrap().ids(), &[1, 2, 3, 7]);
+        assert_eq!("7,1-3".parse::<IdList>().unwrap().ids(), &[1, 2, 3, 7]);
+        let e = "7,1-3,2".parse::<IdList>().unwrap_err();
+        assert!(e.contains("ID 2 is listed twice"), "{e}");
+        assert!(
+            "1,".repeat(600).parse::<IdList>().is_err(),
+            "bounded length"
+        );
         assert_eq!("all".parse::<IdList>().unwrap().ids().len(), 254);
         assert!("0-254".parse::<IdList>().is_err(), "254 is broadcast");
         assert!("5-1".parse::<IdList>().is_err());
@@ -341,6 +363,11 @@ mod tests {
             "no servo runs at 300 kbps"
         );
         assert!("fast".parse::<BaudList>().is_err());
+        // 2 Mbps / 3 is a rate other Dynamixels run, but not in the AX-18A table.
+        let e = "666667".parse::<BaudList>().unwrap_err();
+        assert!(e.contains("accepted rates: 1000000, 500000"), "{e}");
+        assert!("115200".parse::<BaudList>().is_ok());
+        assert!("12345".parse::<BaudList>().is_err());
     }
 
     #[test]

@@ -142,6 +142,9 @@ pub(super) async fn write(
     let r = parse::register(&args.register)?;
     let typed = parse::value(r, &args.value)?;
     let value = parse::check_table(r, typed)?;
+    if let Some(path) = &args.config {
+        check_against_config(path, id, r, typed)?;
+    }
 
     let mut bus = Bus::open(&args.bus, args.baud)?;
     let level = bus.probe_level(id).await?;
@@ -193,6 +196,77 @@ pub(super) async fn write(
     report_health(out, &bus, false)
 }
 
+/// With `--config`: a goal or an angle limit must stay inside the configuration's joint limits
+/// for the servo with this ID (the daemon clamps every goal to them; a looser EEPROM limit
+/// would let the bench, or a fault, drive the joint where the daemon never goes).
+fn check_against_config(
+    path: &std::path::Path,
+    id: u8,
+    r: &'static Register,
+    value: i64,
+) -> Result<(), BenchError> {
+    let cfg = crate::config::DaemonConfig::load(path)?;
+    let Some(i) = cfg.servos.ids.iter().position(|&c| c == id) else {
+        return Err(BenchError::Usage(format!(
+            "servo {id} is not one of {}'s servos (servos.ids = {:?})",
+            path.display(),
+            cfg.servos.ids
+        )));
+    };
+    let (cw, ccw) = (cfg.servos.cw_limit[i], cfg.servos.ccw_limit[i]);
+    let why = |what: &str| format!("{}'s joint limits for servo {id} ({what})", path.display());
+    if r.address == reg::GOAL_POSITION.address {
+        parse::check_range(
+            r,
+            value,
+            cw,
+            ccw,
+            why(&format!("servos.cw_limit[{i}]..servos.ccw_limit[{i}]")),
+        )?;
+    } else if r.address == reg::CW_ANGLE_LIMIT.address {
+        // Tighter is fine; looser is refused.
+        parse::check_range(
+            r,
+            value,
+            cw,
+            1023,
+            why(&format!("servos.cw_limit[{i}] = {cw}")),
+        )?;
+    } else if r.address == reg::CCW_ANGLE_LIMIT.address {
+        parse::check_range(
+            r,
+            value,
+            0,
+            ccw,
+            why(&format!("servos.ccw_limit[{i}] = {ccw}")),
+        )?;
+    }
+    Ok(())
+}
+
+/// An angle-limit write that would leave CW above CCW (the other limit read from the servo):
+/// the servo would refuse every goal. Both 0 (wheel mode) is not inverted.
+fn check_not_inverted(
+    id: u8,
+    r: &'static Register,
+    value: i64,
+    other: u16,
+) -> Result<(), BenchError> {
+    let (cw, ccw, other_name) = if r.address == reg::CW_ANGLE_LIMIT.address {
+        (value, i64::from(other), reg::CCW_ANGLE_LIMIT.name)
+    } else {
+        (i64::from(other), value, reg::CW_ANGLE_LIMIT.name)
+    };
+    if cw > ccw {
+        return Err(BenchError::Refused(format!(
+            "{} = {value} would invert servo {id}'s angle limits: its {other_name} is {other} \
+             and CW must not exceed CCW (write the other limit first); nothing was sent",
+            r.name
+        )));
+    }
+    Ok(())
+}
+
 /// The checks that need the servo's own state; all of them only read.
 async fn check_against_servo(
     bus: &mut Bus,
@@ -227,6 +301,14 @@ async fn check_against_servo(
             // Bit 10 is a direction only in wheel mode.
             parse::check_range(r, value, 0, 1023, format!("servo {id} in joint mode"))?;
         }
+    }
+    if r.address == reg::CW_ANGLE_LIMIT.address {
+        let ccw = bus.read_reg(id, &reg::CCW_ANGLE_LIMIT).await?.value;
+        check_not_inverted(id, r, value, ccw)?;
+    }
+    if r.address == reg::CCW_ANGLE_LIMIT.address {
+        let cw = bus.read_reg(id, &reg::CW_ANGLE_LIMIT).await?.value;
+        check_not_inverted(id, r, value, cw)?;
     }
     if r.address == reg::ID.address && value != i64::from(id) {
         let new = u8::try_from(value).unwrap_or(u8::MAX);

@@ -6,7 +6,8 @@
 //! * **device errors**: the servo answered, and said no ([`BusError::Rejected`]). The link is
 //!   fine; repeating the same request will usually be refused again.
 //! * **transport failures**: no usable answer ([`BusError::Timeout`], [`BusError::WrongId`],
-//!   [`BusError::Corrupt`], [`BusError::Io`], [`BusError::Closed`], [`BusError::WriteStalled`]).
+//!   [`BusError::Corrupt`], [`BusError::Echo`], [`BusError::Io`], [`BusError::Closed`],
+//!   [`BusError::WriteStalled`]).
 //!   Whether the servo executed the instruction is unknown.
 //!
 //! Hardware alarms (overload, overheating, input voltage) are neither: the instruction was carried
@@ -91,6 +92,18 @@ pub enum BusError {
         /// The configured level.
         level: u8,
     },
+    /// The only "reply" was our own request, byte for byte: the adapter echoes what it sends
+    /// (a half-duplex adapter without echo suppression) and echo cancelling is off. Not
+    /// retried: every attempt would come back the same.
+    #[error(
+        "servo {id}: the reply repeats the request byte for byte: the bus adapter echoes what \
+         it sends (half duplex without echo suppression); turn echo cancelling on \
+         ([bus] echo_cancel = true in the daemon config, --echo-cancel for the bench tools)"
+    )]
+    Echo {
+        /// Addressed servo.
+        id: u8,
+    },
     /// The request could not be encoded (bad ID, too many parameters).
     #[error("cannot encode the request: {0}")]
     Encode(#[from] DxlError),
@@ -123,6 +136,7 @@ impl BusError {
                 | Self::WrongId { .. }
                 | Self::Corrupt { .. }
                 | Self::WriteStalled { .. }
+                | Self::Echo { .. }
                 | Self::Closed
                 | Self::Io(_)
         )
@@ -144,7 +158,8 @@ impl BusError {
             Self::Timeout { id, .. }
             | Self::Corrupt { id, .. }
             | Self::Rejected { id, .. }
-            | Self::Unanswerable { id, .. } => Some(*id),
+            | Self::Unanswerable { id, .. }
+            | Self::Echo { id } => Some(*id),
             Self::WrongId { expected, .. } => Some(*expected),
             _ => None,
         }

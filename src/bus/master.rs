@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use landing_gear_protocol::dxl::timing;
 use landing_gear_protocol::dxl::{
-    DecoderStats, Instruction, InstructionCode, InstructionPacket, ParamBuf, StatusDecoder,
-    StatusPacket, SyncWriteEntry, MAX_PACKET_LEN,
+    DecoderStats, ErrorBits, Instruction, InstructionCode, InstructionPacket, ParamBuf,
+    StatusDecoder, StatusPacket, SyncWriteEntry, MAX_PACKET_LEN,
 };
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadBuf};
 use tokio::time::{timeout_at, Instant};
@@ -52,7 +52,6 @@ pub struct DxlMaster<T> {
     tap: Option<BusTap>,
     tx: [u8; MAX_PACKET_LEN],
     rx: [u8; RX_CHUNK],
-    warned_echo: bool,
 }
 
 impl<T> std::fmt::Debug for DxlMaster<T> {
@@ -142,7 +141,6 @@ where
             tap: None,
             tx: [0; MAX_PACKET_LEN],
             rx: [0; RX_CHUNK],
-            warned_echo: false,
         }
     }
 
@@ -196,9 +194,28 @@ where
 
     /// PING `id`: answered at every Status Return Level. Protocol 1.0 PING carries no data; see
     /// [`identify`](Self::identify) for the model number.
+    ///
+    /// A genuine PING answer whose only error bit is the input-voltage alarm is byte for byte
+    /// the PING itself, so [`BusError::Echo`] on a PING is confirmed with a one-byte READ of the
+    /// ID register, whose answer can never equal its request: answered (or silent, at Status
+    /// Return Level 0), the servo is there with that alarm; echoed again, the adapter echoes.
     pub async fn ping(&mut self, id: u8) -> Result<Reply<()>, BusError> {
         let packet = InstructionPacket::ping(id)?;
-        let status = self.exchange_reply(&packet, self.cfg.retries).await?;
+        let status = match self.exchange_reply(&packet, self.cfg.retries).await {
+            Ok(status) => status,
+            Err(BusError::Echo { .. }) => {
+                return match self.read_with_retries(id, addr::ID, 1, 0).await {
+                    Ok(_) | Err(BusError::Timeout { .. } | BusError::Unanswerable { .. }) => {
+                        Ok(Reply {
+                            value: (),
+                            alarms: ErrorBits(ErrorBits::INPUT_VOLTAGE),
+                        })
+                    }
+                    Err(e) => Err(e),
+                };
+            }
+            Err(e) => return Err(e),
+        };
         Ok(Reply {
             value: (),
             alarms: status.error.alarms(),
@@ -454,7 +471,16 @@ where
                     wrong_id = Some(status.id);
                     continue;
                 }
-                self.warn_if_echo(n, &status);
+                if self.is_echo(n, &status) {
+                    if !self.cfg.echo_cancel {
+                        return Err(BusError::Echo { id });
+                    }
+                    // The canceller already took this request's echo: a second copy is a
+                    // late echo of an earlier attempt, never a reply.
+                    tracing::debug!(id, "late echo of an earlier attempt skipped");
+                    self.health.add(Counter::BusEchoBytes, n as u64);
+                    continue;
+                }
                 return self.accept(status, expected_data);
             }
             if self.fold_decoder_stats() > 0 {
@@ -531,22 +557,14 @@ where
         Ok(status)
     }
 
-    /// With echo cancelling off, a "reply" identical to the request is almost certainly an
-    /// adapter echo; say so once, since the symptom (odd error bits) is confusing.
-    fn warn_if_echo(&mut self, n: usize, status: &StatusPacket) {
-        if self.cfg.echo_cancel || self.warned_echo {
-            return;
-        }
+    /// A "reply" identical to the request is the adapter's echo of it: without this check the
+    /// echo of a READ decodes as a status packet with the angle-limit bit set (instruction 0x02
+    /// read as an error byte), and a PING's echo as a servo with an input-voltage alarm, so
+    /// every ID would seem to answer. (With echo cancelling on, a genuine PING answer carrying
+    /// only the input-voltage alarm is skipped as well: it cannot be told from a late echo.)
+    fn is_echo(&self, n: usize, status: &StatusPacket) -> bool {
         let mut buf = [0u8; MAX_PACKET_LEN];
-        if let Ok(len) = status.encode(&mut buf) {
-            if buf[..len] == self.tx[..n] {
-                self.warned_echo = true;
-                tracing::warn!(
-                    "a reply is byte-for-byte our request: the adapter seems to echo; \
-                     set [bus] echo_cancel = true"
-                );
-            }
-        }
+        matches!(status.encode(&mut buf), Ok(len) if buf[..len] == self.tx[..n])
     }
 
     /// After a no-reply request on an echoing adapter, consume the echo so it is not counted as

@@ -47,6 +47,8 @@ pub mod addr {
     pub const MODEL_NUMBER: u8 = reg::MODEL_NUMBER.address;
     /// Firmware version (1 byte).
     pub const FIRMWARE_VERSION: u8 = reg::FIRMWARE_VERSION.address;
+    /// ID (1 byte).
+    pub const ID: u8 = reg::ID.address;
     /// Goal Position (2 bytes).
     pub const GOAL_POSITION: u8 = reg::GOAL_POSITION.address;
     /// Present Position (2 bytes).

@@ -200,6 +200,42 @@ pub fn baud_code_to_bps(code: u8) -> u32 {
     2_000_000 / (u32::from(code) + 1)
 }
 
+/// The AX-18A e-manual's Baud Rate table: the register values it lists and the target rates it
+/// gives for them (value 16 really gives 2 Mbps / 17 = 117647 bit/s, 2.1 % above 115200).
+pub const AX18_BAUD_TABLE: [(u8, u32); 9] = [
+    (1, 1_000_000),
+    (3, 500_000),
+    (4, 400_000),
+    (7, 250_000),
+    (9, 200_000),
+    (16, 115_200),
+    (34, 57_600),
+    (103, 19_200),
+    (207, 9_600),
+];
+
+/// The Baud Rate register value of a rate in the AX-18A table ([`AX18_BAUD_TABLE`]): the
+/// listed target rate, or the rate the value really gives (`2 Mbps / (value + 1)`, e.g.
+/// 117647). `None` for every other rate, even one another Dynamixel model could run.
+pub fn ax18_baud_code(bps: u32) -> Option<u8> {
+    AX18_BAUD_TABLE
+        .iter()
+        .find(|&&(code, target)| bps == target || bps == baud_code_to_bps(code))
+        .map(|&(code, _)| code)
+}
+
+/// The AX-18A table's rates as a list for messages: `1000000, 500000, ..., 9600`.
+pub fn ax18_baud_list() -> String {
+    let mut s = String::new();
+    for (i, (_, bps)) in AX18_BAUD_TABLE.iter().enumerate() {
+        if i > 0 {
+            s.push_str(", ");
+        }
+        s.push_str(&bps.to_string());
+    }
+    s
+}
+
 /// Bit/s to the nearest Baud Rate register value; `None` when no value gives a rate within 3 %
 /// (the e-manual's tolerance for UART timing).
 pub fn bps_to_baud_code(bps: u32) -> Option<u8> {
