@@ -269,6 +269,23 @@ pub struct DaemonConfig {
     pub cycle: LoopConfig,
 }
 
+/// Telemetry baud rates accepted: a USB CDC port ignores the rate and a pty accepts any, so
+/// only nonsense is refused (what a UART on the board could run).
+const TELEMETRY_BAUD_MIN: u32 = 300;
+/// See [`TELEMETRY_BAUD_MIN`].
+const TELEMETRY_BAUD_MAX: u32 = 12_000_000;
+
+/// `--seed N` (a clap value parser): an unsigned 64-bit integer, with a message that says so
+/// for `-1` or `1.5`.
+pub fn parse_seed(s: &str) -> Result<u64, String> {
+    s.trim().parse::<u64>().map_err(|_| {
+        format!(
+            "`{s}` is not a seed: seeds are whole numbers 0..={}",
+            u64::MAX
+        )
+    })
+}
+
 fn default_baud() -> u32 {
     1_000_000
 }
@@ -348,20 +365,27 @@ impl DaemonConfig {
                 }
             }
         }
-        if l.baud == 0 {
+        if protocol::ax18::units::ax18_baud_code(l.baud).is_none() {
             return Err(bad(
                 "link",
                 "baud",
                 String::new(),
-                "must be positive".into(),
+                format!(
+                    "{} is not in the AX-18A's Baud Rate table; accepted rates: {}",
+                    l.baud,
+                    protocol::ax18::units::ax18_baud_list()
+                ),
             ));
         }
-        if l.telemetry_baud == 0 {
+        if !(TELEMETRY_BAUD_MIN..=TELEMETRY_BAUD_MAX).contains(&l.telemetry_baud) {
             return Err(bad(
                 "link",
                 "telemetry_baud",
                 String::new(),
-                "must be positive".into(),
+                format!(
+                    "{} is outside {TELEMETRY_BAUD_MIN}..={TELEMETRY_BAUD_MAX} baud",
+                    l.telemetry_baud
+                ),
             ));
         }
 
@@ -397,12 +421,12 @@ impl DaemonConfig {
                 format!("{} retries is unreasonable (max 10)", b.retries),
             ));
         }
-        if b.read_budget_us == 0 {
+        if !(1..=1_000_000).contains(&b.read_budget_us) {
             return Err(bad(
                 "bus",
                 "read_budget_us",
                 String::new(),
-                "must be positive".into(),
+                format!("{} µs is outside 1..=1000000", b.read_budget_us),
             ));
         }
         if b.timeout_padding_us > 1_000_000 {
@@ -565,8 +589,16 @@ fn line_col(source: &str, pos: usize) -> (usize, usize) {
 
 /// The table header a line is in and the key it (or, for a continuation line, the nearest line
 /// above it) assigns: `link.baud`. Best effort: dotted keys and inline tables are not resolved.
+/// A header line (even a broken one such as `[servos`) assigns no key: `None`, so a syntax
+/// error in it never names the key of the line above.
 fn field_at_line(source: &str, line: usize) -> Option<String> {
     let lines: Vec<&str> = source.lines().collect();
+    let at = lines
+        .get(line.checked_sub(1)?)
+        .map(|l| strip_comment(l).trim())?;
+    if at.starts_with('[') {
+        return None;
+    }
     let mut key = None;
     for idx in (0..line.min(lines.len())).rev() {
         let text = strip_comment(lines[idx]).trim();
@@ -646,7 +678,8 @@ mod tests {
         let s = "[link]\n# c\nbaud = 1\nids = [\n 1,\n]\n";
         assert_eq!(field_at_line(s, 3).as_deref(), Some("link.baud"));
         assert_eq!(field_at_line(s, 5).as_deref(), Some("link.ids"));
-        assert_eq!(field_at_line(s, 1).as_deref(), Some("link"));
+        assert_eq!(field_at_line(s, 1), None, "a header assigns no key");
+        assert_eq!(field_at_line("[a]\nk = 1\n[servos\n", 3), None);
         assert_eq!(locate_key(s, "link", "ids"), Some(4));
     }
 }

@@ -63,8 +63,9 @@ struct LandArgs {
     /// Pace in wall-clock time (with bus timing) instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// Seed of sensor noise and faults.
-    #[arg(long, value_name = "N")]
+    /// Seed of sensor noise and faults (0..=18446744073709551615).
+    #[arg(long, value_name = "N", allow_hyphen_values = true,
+          value_parser = landing_gear::config::parse_seed)]
     seed: Option<u64>,
     /// Print the summary as one JSON object.
     #[arg(long)]

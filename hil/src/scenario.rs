@@ -20,7 +20,6 @@
 //! [run]
 //! duration_s = 15.0
 //! seed = 1
-//! control = "landing"
 //! [sensors]
 //! [faults]
 //! ```
@@ -40,6 +39,12 @@ use crate::sensors::SensorConfig;
 const FLAT: &str = include_str!("../../config/scenarios/flat.toml");
 const SLOPE20: &str = include_str!("../../config/scenarios/slope20.toml");
 const STEPS12: &str = include_str!("../../config/scenarios/steps12.toml");
+
+/// Longest scenario run, simulated seconds (a landing takes well under a minute).
+pub const MAX_DURATION_S: f64 = 3600.0;
+
+/// Largest added wire latency of `[faults] latency_us` (1 s: beyond every reply deadline).
+pub const MAX_FAULT_LATENCY_US: u64 = 1_000_000;
 
 /// Names of the built-in scenarios.
 pub const BUILTIN: [&str; 3] = ["flat", "slope20", "steps12"];
@@ -81,7 +86,7 @@ pub enum ScenarioError {
         reason: String,
     },
     /// No built-in scenario of that name.
-    #[error("unknown built-in scenario `{0}` (known: flat, slope20, steps12)")]
+    #[error("`{0}` is neither a built-in scenario (flat, slope20, steps12) nor a scenario file")]
     UnknownBuiltin(String),
     /// The plant parameter file named by `[plant] params` failed.
     #[error(transparent)]
@@ -211,17 +216,6 @@ pub struct InitialSection {
     pub vertical_velocity: Option<f64>,
 }
 
-/// What the host is expected to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum ControlHint {
-    /// The landing controller (flight pose -> landing pose -> landing).
-    #[default]
-    Landing,
-    /// Hold the current pose.
-    Hold,
-}
-
 /// `[run]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -231,9 +225,6 @@ pub struct RunSection {
     /// RNG seed for sensor noise and faults.
     #[serde(default)]
     pub seed: u64,
-    /// Control hint.
-    #[serde(default)]
-    pub control: ControlHint,
 }
 
 /// A scenario.
@@ -272,7 +263,7 @@ pub struct Scenario {
 }
 
 /// 1-based line of `key` inside `[section]` in `source`, else of the section header, else 1.
-fn field_line(source: &str, section: &str, key: &str) -> usize {
+pub(crate) fn field_line(source: &str, section: &str, key: &str) -> usize {
     let header = format!("[{section}]");
     let mut in_section = section.is_empty();
     let mut header_line = 1;
@@ -306,6 +297,9 @@ impl Scenario {
         })?;
         let mut s = Self::from_toml_str(&source, &path.display().to_string())?;
         s.base_dir = path.parent().map(Path::to_path_buf);
+        // A parameter file named relative to this one can only be checked now: a missing or
+        // broken one is an error of this scenario, at load time.
+        s.plant_params()?;
         Ok(s)
     }
 
@@ -324,6 +318,9 @@ impl Scenario {
     pub fn resolve(name_or_path: &str) -> Result<Scenario, ScenarioError> {
         if BUILTIN.contains(&name_or_path) {
             Self::builtin(name_or_path)
+        } else if !Path::new(name_or_path).exists() {
+            // Neither: say both, so `moon` shows the names it could have been.
+            Err(ScenarioError::UnknownBuiltin(name_or_path.to_string()))
         } else {
             Self::load(name_or_path)
         }
@@ -365,9 +362,25 @@ impl Scenario {
                 Err(self.invalid(section, key, "must be finite"))
             }
         };
+        // Bounds of what a landing test can mean; past them a value is a typo, and some (a
+        // duration of years, a rope of 1e12 N/m) would hang or blow up the integration.
+        let within = |section: &str, key: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(self.invalid(section, key, &format!("{v} is outside {lo}..={hi}")))
+            }
+        };
         if !(self.run.duration_s.is_finite() && self.run.duration_s > 0.0) {
             return Err(self.invalid("run", "duration_s", "must be finite and > 0"));
         }
+        within(
+            "run",
+            "duration_s",
+            self.run.duration_s,
+            0.0,
+            MAX_DURATION_S,
+        )?;
         let i = &self.initial;
         for (key, v) in [
             ("height", i.height),
@@ -382,8 +395,18 @@ impl Scenario {
         if i.height <= 0.0 {
             return Err(self.invalid("initial", "height", "must be > 0"));
         }
+        within("initial", "height", i.height, 0.0, 10.0)?;
+        within("initial", "x", i.x, -100.0, 100.0)?;
+        within("initial", "y", i.y, -100.0, 100.0)?;
+        within("initial", "roll_deg", i.roll_deg, -90.0, 90.0)?;
+        within("initial", "pitch_deg", i.pitch_deg, -90.0, 90.0)?;
+        within("initial", "yaw_deg", i.yaw_deg, -360.0, 360.0)?;
+        if let Some(v) = i.vertical_velocity {
+            within("initial", "vertical_velocity", v, -20.0, 20.0)?;
+        }
         let t = &self.terrain;
         finite("terrain", "height", t.height)?;
+        within("terrain", "height", t.height, -10.0, 10.0)?;
         match t.kind {
             TerrainKind::Flat => {}
             TerrainKind::Slope => {
@@ -398,6 +421,13 @@ impl Scenario {
                     return Err(self.invalid("terrain", "angle_deg", "must be in [0, 80) degrees"));
                 }
                 finite("terrain", "azimuth_deg", t.azimuth_deg.unwrap_or(0.0))?;
+                within(
+                    "terrain",
+                    "azimuth_deg",
+                    t.azimuth_deg.unwrap_or(0.0),
+                    -360.0,
+                    360.0,
+                )?;
             }
             TerrainKind::MultiLevel => {
                 if t.patches.is_empty() {
@@ -436,7 +466,33 @@ impl Scenario {
                     return Err(self.invalid("rig", key, "not used by this rig kind"));
                 }
                 finite("rig", key, v)?;
+                let (lo, hi) = match key {
+                    "anchor_height" => (0.0, 50.0),
+                    "rate" | "descent_rate" => (-5.0, 5.0),
+                    "stiffness" => (1.0, 1e6),
+                    "damping" => (0.0, 1e5),
+                    "attachment_height" => (0.0, 5.0),
+                    "gain" => (0.0, 1e4),
+                    _ => (0.0, 60.0), // release_s
+                };
+                within("rig", key, v, lo, hi)?;
             }
+        }
+        if let Err(crate::sensors::SensorError::InvalidConfig { field, reason }) =
+            self.sensors.validate()
+        {
+            let (sub, key) = field.split_once('.').unwrap_or(("", field));
+            return Err(self.invalid(&format!("sensors.{sub}"), key, reason));
+        }
+        if self.faults.latency_us > MAX_FAULT_LATENCY_US {
+            return Err(self.invalid(
+                "faults",
+                "latency_us",
+                &format!(
+                    "{} µs is outside 0..={MAX_FAULT_LATENCY_US}",
+                    self.faults.latency_us
+                ),
+            ));
         }
         if let Err(e) = self.terrain() {
             return Err(self.invalid("terrain", "patches", &e.to_string()));

@@ -34,10 +34,13 @@ pub enum ConfigError {
         message: String,
     },
     /// A value parsed but is physically meaningless.
-    #[error("{file}: field `{field}`: {reason}")]
+    #[error("{file}:{}field `{field}`: {reason}", line.map_or(" ".to_string(), |l| format!("{l}: ")))]
     Invalid {
         /// Path (or built-in name) of the file.
         file: String,
+        /// 1-based line of the field (of its section when the field is absent), when the
+        /// source text is known.
+        line: Option<usize>,
         /// Dotted name of the field.
         field: String,
         /// Why the value is rejected.
@@ -205,7 +208,7 @@ impl PlantParams {
                 column,
                 message,
             })?;
-        params.validate(file)?;
+        params.check(file, Some(source))?;
         Ok(params)
     }
 
@@ -291,10 +294,24 @@ impl PlantParams {
 
     /// Check that every value is finite and physically meaningful.
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let invalid = |field: &str, reason: &str| ConfigError::Invalid {
-            file: file.to_string(),
-            field: field.to_string(),
-            reason: reason.to_string(),
+        self.check(file, None)
+    }
+
+    /// [`validate`](Self::validate), naming the line of a bad field when `source` is given.
+    fn check(&self, file: &str, source: Option<&str>) -> Result<(), ConfigError> {
+        let invalid = |field: &str, reason: &str| {
+            // `body.size[0]` sits on the `size = ...` line of `[body]`.
+            let line = source.map(|src| {
+                let (section, key) = field.split_once('.').unwrap_or(("", field));
+                let key = key.split('[').next().unwrap_or(key);
+                crate::scenario::field_line(src, section, key)
+            });
+            ConfigError::Invalid {
+                file: file.to_string(),
+                line,
+                field: field.to_string(),
+                reason: reason.to_string(),
+            }
         };
         let positive: [(&str, f64); 12] = [
             ("dt", self.dt),
@@ -370,6 +387,98 @@ impl PlantParams {
         }
         if self.dt > 0.01 {
             return Err(invalid("dt", "must be <= 0.01 s for the stiff contacts"));
+        }
+        // Upper (and for dt lower) bounds: past them a value is a typo, and a tiny dt would
+        // make a run of seconds take days.
+        let bounded: [(&str, f64, f64, f64); 31] = [
+            ("dt", self.dt, 1e-5, 0.01),
+            ("gravity", self.gravity, 0.0, 100.0),
+            ("body.mass", self.body.mass, 0.0, 1000.0),
+            ("body.size[0]", self.body.size[0], 0.0, 5.0),
+            ("body.size[1]", self.body.size[1], 0.0, 5.0),
+            ("body.size[2]", self.body.size[2], 0.0, 5.0),
+            ("body.hip_offset[0]", self.body.hip_offset[0], 0.0, 5.0),
+            ("body.hip_offset[1]", self.body.hip_offset[1], 0.0, 5.0),
+            ("body.hip_offset[2]", self.body.hip_offset[2], 0.0, 5.0),
+            ("body.rotor_mass", self.body.rotor_mass, 0.0, 100.0),
+            ("body.rotor_radius", self.body.rotor_radius, 0.0, 10.0),
+            ("body.rotor_height", self.body.rotor_height, -5.0, 5.0),
+            ("legs.upper_length", self.legs.upper_length, 0.0, 2.0),
+            ("legs.lower_length", self.legs.lower_length, 0.0, 2.0),
+            ("legs.upper_mass", self.legs.upper_mass, 0.0, 100.0),
+            ("legs.lower_mass", self.legs.lower_mass, 0.0, 100.0),
+            ("legs.link_thickness", self.legs.link_thickness, 0.0, 1.0),
+            ("legs.armature", self.legs.armature, 0.0, 10.0),
+            ("legs.joint_damping", self.legs.joint_damping, 0.0, 1e3),
+            (
+                "legs.stop_angle",
+                self.legs.stop_angle,
+                0.0,
+                std::f64::consts::TAU,
+            ),
+            ("legs.stop_stiffness", self.legs.stop_stiffness, 0.0, 1e6),
+            ("legs.stop_damping", self.legs.stop_damping, 0.0, 1e4),
+            (
+                "foot_contact.stiffness",
+                self.foot_contact.stiffness,
+                0.0,
+                1e7,
+            ),
+            ("foot_contact.damping", self.foot_contact.damping, 0.0, 1e5),
+            (
+                "foot_contact.damping_depth",
+                self.foot_contact.damping_depth,
+                0.0,
+                1.0,
+            ),
+            (
+                "foot_contact.mu_static",
+                self.foot_contact.mu_static,
+                0.0,
+                10.0,
+            ),
+            (
+                "body_contact.stiffness",
+                self.body_contact.stiffness,
+                0.0,
+                1e7,
+            ),
+            ("body_contact.damping", self.body_contact.damping, 0.0, 1e5),
+            (
+                "body_contact.damping_depth",
+                self.body_contact.damping_depth,
+                0.0,
+                1.0,
+            ),
+            ("body_contact.mu", self.body_contact.mu, 0.0, 10.0),
+            (
+                "body_contact.slip_speed",
+                self.body_contact.slip_speed,
+                0.0,
+                10.0,
+            ),
+        ];
+        for (field, value, lo, hi) in bounded {
+            if !(lo..=hi).contains(&value) {
+                return Err(invalid(field, &format!("{value} is outside {lo}..={hi}")));
+            }
+        }
+        let tangential = [
+            (
+                "foot_contact.tangential_stiffness",
+                self.foot_contact.tangential_stiffness,
+                1e7,
+            ),
+            (
+                "foot_contact.tangential_damping",
+                self.foot_contact.tangential_damping,
+                1e5,
+            ),
+        ];
+        for (field, value, hi) in tangential {
+            if value > hi {
+                return Err(invalid(field, &format!("{value} is outside 0..={hi}")));
+            }
         }
         Ok(())
     }
