@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
 use landing_gear::controller::config::AttitudeLaw;
+use landing_gear::controller::config::ForceConfig;
 use landing_gear::controller::{
     Controller, ControllerConfig, Event, LedMode, Leg, LegGeometry, Measurements, Output, Stage,
 };
@@ -120,7 +121,16 @@ fn range_bands_flight_landing_pose_and_armed() {
 
 /// Brings a rig to "armed below 300 mm" with every filter settled.
 fn armed(hz: u64) -> Rig {
-    let mut r = Rig::sim(hz);
+    armed_with(hz, ControllerConfig::simulator().force)
+}
+
+/// As [`armed`] with another force law.
+fn armed_with(hz: u64, force: ForceConfig) -> Rig {
+    let cfg = ControllerConfig {
+        force,
+        ..ControllerConfig::simulator()
+    };
+    let mut r = Rig::new(cfg, hz);
     r.step(100, [0; 4]);
     for _ in 0..hz {
         r.step(100, [0; 4]);
@@ -130,7 +140,7 @@ fn armed(hz: u64) -> Rig {
 
 #[test]
 fn stage1_force_pd_eq_5_1_touched_latch_and_fixed_extension_by_hand() {
-    let mut r = armed(20);
+    let mut r = armed_with(20, ForceConfig::firmware());
     // LF touches: FSR filter 0.75*1000 = 750 > 300 -> touched; contact only from the next sample.
     let o = r.step(100, [1000, 0, 0, 0]);
     assert!(o.events.contains(Event::Touchdown(Leg::LF)));
@@ -439,10 +449,15 @@ fn prototype_imu_preset_levels_a_physically_tilted_prototype() {
 /// A scripted landing, open loop: range descending at 0.1 m/s, feet loading one after another
 /// with FSR ramps, the body rolling and pitching smoothly and settling.
 fn scripted(hz: u64, law: AttitudeLaw) -> (Vec<(u64, [f64; 4])>, Option<f64>) {
-    let cfg = ControllerConfig {
+    let mut cfg = ControllerConfig {
         attitude: law,
         ..ControllerConfig::simulator()
     };
+    // The firmware's force law: the default's `tau_s` step assumes a closed loop (the error
+    // shrinks within the sample), which these open-loop FSR ramps lack, and its integral turns
+    // the one-sample contact latency into up to 4 mm. The closed loop is measured through the
+    // wire by tests/rate_independence.rs; this test pins the filters, attitude laws and lock.
+    cfg.force = ForceConfig::firmware();
     let mut ctl = Controller::new(&cfg, &LegGeometry::prototype()).unwrap();
     let period = 1_000_000 / hz;
     // Filtered range crosses 300 mm at about 3.2 s; touchdowns RF, RB, LF, LB.
@@ -540,4 +555,65 @@ fn same_scenario_at_20_hz_and_200_hz_gives_the_same_leg_trajectories() {
             worst * 1e3
         );
     }
+}
+
+#[test]
+fn force_law_by_hand_no_kick_at_retouch_bounded_step_and_integral() {
+    use landing_gear::controller::{force_law, ForceDerivative, LegState};
+    let f = ForceConfig::default();
+    assert_eq!(f.derivative, ForceDerivative::Measurement);
+    let (kp, kd, ki, tau) = (f.kp, f.kd, f.ki, f.tau_s);
+    let dt = 0.05;
+    // First sample in contact: FSR 600, e = -200; no previous FSR, so no derivative at all.
+    let mut s = LegState {
+        fsr_filtered: 600.0,
+        ..LegState::default()
+    };
+    let kp_step = kp * tau / dt * (1.0 - (-dt / tau).exp());
+    let bound = |i: f64| i.clamp(-f.integral_max_m_s, 0.0);
+    let i1 = bound(ki * -200.0 * dt);
+    assert!(i1 > -f.integral_max_m_s);
+    let u = force_law(&f, 400.0, &mut s, dt);
+    assert!(close(u, kp_step * -200.0 + i1, 1e-15), "{u}");
+    // At 20 Hz the proportional step is a fifth of kp's (1 - e^-5 of tau/dt = 0.2).
+    assert!(close(kp_step / kp, 0.2 * (1.0 - (-5.0f64).exp()), 1e-12));
+    // Next sample, FSR 700: derivative of the measurement, -(700 - 600)/dt.
+    s.fsr_filtered = 700.0;
+    let i2 = bound(i1 + ki * -300.0 * dt);
+    let u = force_law(&f, 400.0, &mut s, dt);
+    assert!(
+        close(u, kp_step * -300.0 + kd * -100.0 / dt + i2, 1e-15),
+        "{u}"
+    );
+    // A contact loss clears the previous FSR (as `update_contacts` does): the re-touch at
+    // FSR 1200 carries no derivative, where the firmware's law kicks by kd * (e - 0) / dt.
+    s.force_fsr_prev = None;
+    s.force_e_prev = 0.0;
+    s.fsr_filtered = 1200.0;
+    let mut fw = LegState {
+        force_integral: 0.0,
+        ..s
+    };
+    let i3 = bound(i2 + ki * -800.0 * dt);
+    let u = force_law(&f, 400.0, &mut s, dt);
+    assert!(close(u, kp_step * -800.0 + i3, 1e-15), "{u}");
+    let u_fw = force_law(&ForceConfig::firmware(), 400.0, &mut fw, dt);
+    assert!(close(u_fw, kp * -800.0 + kd * -800.0 / dt, 1e-15), "{u_fw}");
+    // The integral only ever retracts, and at most integral_max_m_s.
+    for _ in 0..1000 {
+        force_law(&f, 400.0, &mut s, dt);
+    }
+    assert_eq!(s.force_integral, -f.integral_max_m_s);
+    s.fsr_filtered = 0.0;
+    for _ in 0..1000 {
+        force_law(&f, 400.0, &mut s, dt);
+    }
+    assert_eq!(s.force_integral, 0.0);
+    // For dt << tau the step tends to kp itself (the continuous law).
+    let mut s = LegState {
+        fsr_filtered: 500.0,
+        ..LegState::default()
+    };
+    let u = force_law(&f, 400.0, &mut s, 1e-6);
+    assert!(close(u, kp * -100.0, 1e-6), "{u}");
 }

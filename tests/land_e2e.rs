@@ -7,23 +7,11 @@
 //! plant's ground truth, not the daemon's estimate.
 
 use landing_gear::controller::AttitudeLaw;
-use landing_gear::land::{land, LandOptions, LandSummary};
+use landing_gear::land::{LandOptions, LandSummary};
 
-/// Runs one landing to completion on its own runtime, with an optional extra observer.
-fn land_with(
-    opts: LandOptions,
-    observer: Option<&mut dyn landing_gear::daemon::Observer>,
-) -> LandSummary {
-    let plan = opts.plan().expect("plan");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    rt.block_on(land(&plan, observer, &stop_rx))
-        .expect("landing ran")
-}
+#[path = "land_support/mod.rs"]
+mod land_support;
+use land_support::land_with;
 
 fn run(scenario: &str, law: AttitudeLaw) -> LandSummary {
     let opts = LandOptions {

@@ -142,7 +142,26 @@ impl ControllerConfig {
 /// The firmware's fixed loop period `Ts` (App. C), s.
 pub const FIRMWARE_PERIOD_S: f64 = 0.05;
 
-/// Force PD gains (eq. 5.1, App. C `kp_lf = 0.00025, kd_lf = 0.000025`; thesis 6.4.1).
+/// Where the force law takes its derivative from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ForceDerivative {
+    /// The firmware's `(e - e1)/Ts`, with `e1` cleared to 0 whenever contact is lost, so every
+    /// re-touch differentiates a jump from 0 to the new error.
+    Error,
+    /// The derivative of the filtered FSR itself, and only between two samples in contact: no
+    /// kick when a foot re-touches.
+    #[default]
+    Measurement,
+}
+
+/// Force law gains (eq. 5.1, App. C `kp_lf = 0.00025, kd_lf = 0.000025`; thesis 6.4.1) and
+/// the three additions that make the law independent of the loop rate
+/// (`controller::force_law`).
+///
+/// `ki`, `integral_max_m_s` and `tau_s` are this project's, chosen by sweeping slope20 and
+/// steps12 (PD, seeds 1-2) at 20, 50, 100 and 200 Hz; `derivative = "error"`, `ki = 0`,
+/// `tau_s = 0` is the firmware's law.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ForceConfig {
@@ -150,6 +169,16 @@ pub struct ForceConfig {
     pub kp: f64,
     /// Derivative gain, (m/s) per (FSR count / s).
     pub kd: f64,
+    /// Integral gain, (m/s) per (FSR count s); 0 switches the integral off.
+    pub ki: f64,
+    /// Bound of the integral's retraction rate, m/s (a little below the 0.1 m/s descent of the
+    /// thesis' pulley, so the integral alone never outruns the body).
+    pub integral_max_m_s: f64,
+    /// Time constant of the proportional step, s: the step over one sample is that of a
+    /// first-order loop with this time constant; 0 = the plain `kp e dt`.
+    pub tau_s: f64,
+    /// Where the derivative comes from: `"measurement"` or `"error"` (the firmware's).
+    pub derivative: ForceDerivative,
 }
 
 impl Default for ForceConfig {
@@ -157,6 +186,23 @@ impl Default for ForceConfig {
         Self {
             kp: 0.00025,
             kd: 0.000025,
+            ki: 0.005,
+            integral_max_m_s: 0.08,
+            tau_s: 0.01,
+            derivative: ForceDerivative::Measurement,
+        }
+    }
+}
+
+impl ForceConfig {
+    /// The firmware's law exactly: derivative of the error from `e1 = 0` after each contact
+    /// loss, no integral, plain proportional step.
+    pub fn firmware() -> Self {
+        Self {
+            ki: 0.0,
+            tau_s: 0.0,
+            derivative: ForceDerivative::Error,
+            ..Self::default()
         }
     }
 }

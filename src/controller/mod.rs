@@ -22,6 +22,10 @@
 //! * Per-cycle increments are rates per second and derivatives/integrals use the measured dt;
 //!   the filters' per-sample gains and the Kalman `R_measure` are converted for the actual dt
 //!   so their time constants stay those of the 50 ms firmware (20 Hz reproduces it exactly).
+//! * The stage-1 force law ([`force_law`]) differentiates the filtered FSR only between two
+//!   samples in contact, bounds its proportional step to that of a first-order loop and adds a
+//!   bounded integral, so that a faster loop lands as the 20 Hz one (`ForceConfig::firmware` is
+//!   the firmware's law).
 //! * The "touched" latch of thesis 5.3: a touched leg in stage 1 may retract or stop, never
 //!   extend (the firmware let the force PD extend it while 300 < FSR < 400).
 //! * The lock timer starts when all legs are down and counts only while all four feet are in
@@ -44,7 +48,7 @@ pub mod kinematics;
 use std::time::Duration;
 
 pub use attitude::{AttitudeCommand, AttitudeController, GainSet};
-pub use config::{AttitudeLaw, ControllerConfig};
+pub use config::{AttitudeLaw, ControllerConfig, ForceDerivative};
 pub use estimator::{AttitudeEstimator, Kalman, LowPass};
 pub use kinematics::{angle_to_ticks, ticks_to_angle, KinematicsError, Leg, LegGeometry};
 pub use landing_gear_protocol::telemetry::LedMode;
@@ -206,8 +210,13 @@ pub struct LegState {
     pub fsr_filtered: f64,
     /// Foot height adjustment from the landing pose, m (App. C `incrXX`; positive = retracted).
     pub adjust_m: f64,
-    /// Previous force error of the force PD (App. C `e1_xx`).
+    /// Previous force error of the force law (App. C `e1_xx`; 0 after contact is lost).
     pub force_e_prev: f64,
+    /// Filtered FSR of the previous sample while in contact (derivative on the measurement).
+    pub force_fsr_prev: Option<f64>,
+    /// Integral term of the force law, m/s (<= 0: it only ever asks to retract); kept while
+    /// the foot is out of contact, cleared on reset.
+    pub force_integral: f64,
     /// Host time of this leg's touchdown.
     pub touchdown_at: Option<Duration>,
 }
@@ -535,6 +544,7 @@ impl Controller {
             } else if s.fsr_filtered < threshold {
                 s.contact = false;
                 s.force_e_prev = 0.0;
+                s.force_fsr_prev = None;
             }
         }
     }
@@ -586,7 +596,7 @@ impl Controller {
     }
 
     /// Stage 1 (App. C `landing()`): untouched legs extend at `extend_rate_m_s`; touched legs
-    /// in contact follow the force PD (eq. 5.1) plus the attitude velocity, but only upward
+    /// in contact follow the force law ([`force_law`], eq. 5.1 plus an integral) plus the attitude velocity, but only upward
     /// (the thesis' latch, 5.3); touched legs out of contact hold.
     fn landing_stage1(&mut self, vz: &[f64; 4], dt: f64) {
         if dt <= 0.0 {
@@ -601,9 +611,7 @@ impl Controller {
                 -self.cfg.extend_rate_m_s
             } else if s.contact {
                 // Firmware: incr -= PD_FS(..)*Ts + vz*Ts, i.e. FSR above the set-point retracts.
-                let e = sp - s.fsr_filtered;
-                let force_pd = f.kp * e + f.kd * (e - s.force_e_prev) / dt;
-                s.force_e_prev = e;
+                let force_pd = force_law(&f, sp, &mut s, dt);
                 // The firmware let a touched leg extend whenever this sum was negative
                 // (FSR between the threshold and the set-point, or the attitude term); thesis
                 // 5.3 forbids it, to keep a leg from oscillating in and out of contact.
@@ -771,6 +779,43 @@ impl Controller {
     }
 }
 
+/// The stage-1 force law of one leg in contact (eq. 5.1, with the changes below), m/s with the
+/// sign of the error `e = set-point - FSR` (negative = retract). Updates the leg's derivative
+/// and integral memory.
+///
+/// Written so that the loop rate does not change the landing (the firmware's form, kept as
+/// [`ForceDerivative::Error`] with `ki = 0`, `tau_s = 0`, made slope20 PD peak at about 3 deg
+/// at 20 Hz and 5.2 deg at 50-200 Hz):
+/// * the proportional step over one sample is that of a first-order loop with time constant
+///   `tau_s` (`kp tau (1 - exp(-dt/tau)) / dt`): `kp` itself for `dt << tau`, and never more
+///   than the step that closes the error at a slow rate, where the firmware's step overshot and
+///   the foot bounced in and out of contact;
+/// * the derivative is the filtered FSR's, taken only between two samples in contact (the
+///   firmware differentiated from `e1 = 0` at every re-touch);
+/// * an integral (`ki`, bounded to `integral_max_m_s` of retraction) removes the steady force
+///   error that a proportional law needs to follow a descending body (`v / kp`, 400 counts at
+///   0.1 m/s); at 20 Hz the firmware's bounce and kick had hidden that error.
+pub fn force_law(f: &config::ForceConfig, setpoint: f64, s: &mut LegState, dt: f64) -> f64 {
+    let e = setpoint - s.fsr_filtered;
+    let kp = if f.tau_s > 0.0 && dt > 0.0 {
+        f.kp * f.tau_s / dt * (1.0 - (-dt / f.tau_s).exp())
+    } else {
+        f.kp
+    };
+    let de = match (f.derivative, s.force_fsr_prev) {
+        _ if dt <= 0.0 => 0.0,
+        (ForceDerivative::Error, _) => (e - s.force_e_prev) / dt,
+        (ForceDerivative::Measurement, Some(prev)) => -(s.fsr_filtered - prev) / dt,
+        (ForceDerivative::Measurement, None) => 0.0,
+    };
+    s.force_e_prev = e;
+    s.force_fsr_prev = Some(s.fsr_filtered);
+    // Only ever a retraction: a touched leg never extends (thesis 5.3), so an integral that
+    // asked to would only wind up.
+    s.force_integral = (s.force_integral + f.ki * e * dt).clamp(-f.integral_max_m_s, 0.0);
+    kp * e + f.kd * de + s.force_integral
+}
+
 /// Domain checks of a [`ControllerConfig`].
 fn validate(cfg: &ControllerConfig) -> Result<(), ControllerError> {
     fn err(field: &'static str, reason: &'static str) -> Result<(), ControllerError> {
@@ -786,6 +831,9 @@ fn validate(cfg: &ControllerConfig) -> Result<(), ControllerError> {
         ("extend_rate_m_s", cfg.extend_rate_m_s),
         ("stage2_extend_rate_m_s", cfg.stage2_extend_rate_m_s),
         ("lock_after_s", cfg.lock_after_s),
+        ("force.ki", cfg.force.ki),
+        ("force.integral_max_m_s", cfg.force.integral_max_m_s),
+        ("force.tau_s", cfg.force.tau_s),
         ("setpoints.balance_band_rad", cfg.setpoints.balance_band_rad),
         ("smc.roll.delta", cfg.smc.roll.delta),
         ("smc.pitch.delta", cfg.smc.pitch.delta),

@@ -1,0 +1,20 @@
+//! Shared test helper: one simulated landing through the real ptys, in lockstep.
+#![allow(dead_code)]
+
+use landing_gear::land::{land, LandOptions, LandSummary};
+
+/// Runs one landing to completion on its own runtime, with an optional extra observer.
+pub fn land_with(
+    opts: LandOptions,
+    observer: Option<&mut dyn landing_gear::daemon::Observer>,
+) -> LandSummary {
+    let plan = opts.plan().expect("plan");
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    rt.block_on(land(&plan, observer, &stop_rx))
+        .expect("landing ran")
+}
