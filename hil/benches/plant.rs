@@ -1,9 +1,11 @@
-//! Plant step cost: one step, and one simulated second (1000 steps) standing on the 20 degree slope.
+//! Plant step cost: one step, and one simulated second (1000 steps) standing on the 20 degree slope,
+//! with the RK4 reference integrator and with leapfrog (benches/run_plant.sh prints both beside
+//! MuJoCo).
 
 use std::f64::consts::FRAC_PI_2;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use landing_gear_hil::plant::{InitialState, Plant, PlantParams, Pulley, Rig, Terrain};
+use landing_gear_hil::plant::{InitialState, Integrator, Plant, PlantParams, Pulley, Rig, Terrain};
 use nalgebra::Vector3;
 
 const LANDING: [[f64; 2]; 4] = [
@@ -21,8 +23,9 @@ fn hold(plant: &Plant) -> [[f64; 2]; 4] {
 }
 
 /// The gear lowered by the pulley onto the slope, standing with all four feet in contact.
-fn standing_on_slope() -> Plant {
-    let params = PlantParams::thesis();
+fn standing_on_slope(integrator: Integrator) -> Plant {
+    let mut params = PlantParams::thesis();
+    params.integrator = integrator;
     let terrain = Terrain::slope(20f64.to_radians(), 100f64.to_radians(), 0.0);
     let start = InitialState {
         position: Vector3::new(0.0, 0.0, 0.3),
@@ -44,26 +47,31 @@ fn standing_on_slope() -> Plant {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut plant = standing_on_slope();
-    c.bench_function("plant step (slope, 4 contacts)", |b| {
-        b.iter(|| {
-            let tau = hold(&plant);
-            plant.step(black_box(&tau));
-        })
-    });
-    let start = standing_on_slope();
-    c.bench_function("plant 1 simulated second (1000 steps, slope)", |b| {
-        b.iter_batched_ref(
-            || start.clone(),
-            |p| {
-                for _ in 0..1000 {
-                    let tau = hold(p);
-                    p.step(&tau);
-                }
+    for (integrator, name) in [(Integrator::Rk4, "rk4"), (Integrator::Leapfrog, "leapfrog")] {
+        let mut plant = standing_on_slope(integrator);
+        c.bench_function(&format!("plant step {name} (slope, 4 contacts)"), |b| {
+            b.iter(|| {
+                let tau = hold(&plant);
+                plant.step(black_box(&tau));
+            })
+        });
+        let start = standing_on_slope(integrator);
+        c.bench_function(
+            &format!("plant 1 simulated second {name} (1000 steps, slope)"),
+            |b| {
+                b.iter_batched_ref(
+                    || start.clone(),
+                    |p| {
+                        for _ in 0..1000 {
+                            let tau = hold(p);
+                            p.step(&tau);
+                        }
+                    },
+                    criterion::BatchSize::SmallInput,
+                )
             },
-            criterion::BatchSize::SmallInput,
-        )
-    });
+        );
+    }
 }
 
 criterion_group!(benches, bench);

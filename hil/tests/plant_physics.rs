@@ -297,6 +297,7 @@ fn integrators_converge_at_their_order() {
     for (integrator, order) in [
         (landing_gear_hil::plant::Integrator::Rk4, 4.0),
         (landing_gear_hil::plant::Integrator::SemiImplicitEuler, 1.0),
+        (landing_gear_hil::plant::Integrator::Leapfrog, 2.0),
     ] {
         p.integrator = integrator;
         let h = if order > 2.0 { 0.004 } else { 0.001 };

@@ -116,8 +116,11 @@ impl Model {
     /// Link inertia about its CoM in the body frame for a link along `u`: eq. 3.37, the principal
     /// inertia rotated about the joint (x) axis by the link angle.
     fn link_inertia(&self, link: usize, u: &Vector3<f64>) -> Matrix3<f64> {
-        let uu = u * u.transpose();
-        (Matrix3::identity() - uu) * self.i_perp[link] + uu * self.i_axial[link]
+        // u lies in the y-z plane (joints turn about x): only that block depends on the angle.
+        let (p, a) = (self.i_perp[link], self.i_axial[link]);
+        let k = a - p;
+        let (yy, yz, zz) = (p + k * u.y * u.y, k * u.y * u.z, p + k * u.z * u.z);
+        Matrix3::new(p, 0.0, 0.0, 0.0, yy, yz, 0.0, yz, zz)
     }
 }
 
@@ -158,14 +161,11 @@ pub(crate) fn leg_kinematics(m: &Model, leg: usize, q: [f64; 2], qd: [f64; 2]) -
     let (l1, l2) = (m.len[0], m.len[1]);
     let (phi0, phi1) = (q[0], q[0] + q[1]);
     let (w0, w1) = (qd[0], qd[0] + qd[1]);
-    let (u0, u1) = (
-        kinematics::link_direction(phi0),
-        kinematics::link_direction(phi1),
-    );
-    let (d0, d1) = (
-        kinematics::link_direction_derivative(phi0),
-        kinematics::link_direction_derivative(phi1),
-    );
+    // One sin/cos pair per link: the direction u = (0, s, -c) and its derivative (0, c, s).
+    let (s0, c0) = phi0.sin_cos();
+    let (s1, c1) = phi1.sin_cos();
+    let (u0, u1) = (Vector3::new(0.0, s0, -c0), Vector3::new(0.0, s1, -c1));
+    let (d0, d1) = (Vector3::new(0.0, c0, s0), Vector3::new(0.0, c1, s1));
     let zero = Vector3::zeros();
     let jv_up = [d0 * (0.5 * l1), zero];
     let jv_lo = [d0 * l1 + d1 * (0.5 * l2), d1 * (0.5 * l2)];

@@ -13,9 +13,14 @@
 //!
 //! Integrator ([`Integrator`], `params.integrator`): classical RK4 at `params.dt` (1 ms) by
 //! default, the joint torques held over the step, the quaternion integrated as a 4-vector and
-//! re-normalised; 4th order where the forces are smooth (tested), energy drift below 0.2 % through
-//! a violent undamped drop at 1 ms (tested). Contact anchors and flags are updated once per step,
-//! at the new state. Semi-implicit Euler (1 evaluation per step, 1st order) is the cheap option.
+//! re-normalised; 4th order where the forces are smooth (tested), energy drift about 0.11 %
+//! through a violent undamped drop at 1 ms (tested). Contact anchors and flags are updated once
+//! per step, at the new state. Leapfrog (`"leapfrog"`) is the fast option: second order (tested),
+//! one evaluation per step in flight, two sub-steps while a foot touches and four while a joint
+//! is at its end stop or the body box touches (the stiff penalty forces); its first sub-step
+//! reuses the leg kinematics and foot forces of the last commit. Through the same drop it gains
+//! no more energy than RK4 (tested, `tests/plant_integrators.rs`). Semi-implicit Euler (1
+//! evaluation per step, 1st order) is the cheapest and least accurate.
 
 mod contact;
 mod dynamics;
@@ -42,6 +47,12 @@ pub use terrain::{Patch, Penetration, Terrain};
 /// Contact points of the body box (body frame): a 3 x 3 grid on the bottom face and the four top
 /// corners; enough to catch the box landing on any face of the terrain or a step edge.
 const BODY_POINTS: usize = 13;
+
+/// Leapfrog sub-steps per step while a stiff penalty force acts (end stop, body contact).
+const STIFF_SUBSTEPS: usize = 4;
+/// Leapfrog sub-steps per step while a foot touches or may touch down (the soft foot contact
+/// needs them to keep the undamped energy drift of RK4).
+const CONTACT_SUBSTEPS: usize = 2;
 
 /// Errors building a plant.
 #[derive(Debug, thiserror::Error)]
@@ -209,6 +220,27 @@ impl Rates {
     }
 }
 
+/// The last leapfrog half kick (h / 2 times the acceleration) and its step `h`: the velocity
+/// at the last half step is the reported velocity minus the kick.
+#[derive(Debug, Clone, Copy, Default)]
+struct Kick {
+    h: f64,
+    v: Vector3<f64>,
+    w: Vector3<f64>,
+    qd: [[f64; 2]; LEGS],
+}
+
+impl Kick {
+    fn of(r: &Rates, h: f64) -> Kick {
+        Kick {
+            h,
+            v: r.v * (0.5 * h),
+            w: r.w * (0.5 * h),
+            qd: r.qd.map(|a| a.map(|x| x * 0.5 * h)),
+        }
+    }
+}
+
 /// One evaluation of the equations of motion.
 #[derive(Debug, Clone, Copy)]
 struct Evaluation {
@@ -255,6 +287,31 @@ impl State {
         s
     }
 
+    /// Leapfrog step `h`: the half-step velocity `u_half = u - prev.kick + (prev.h + h) / 2 a`
+    /// (the last half-step velocity kicked by `a` over the mean of the two steps, so `h` may
+    /// change from step to step), positions with it (the body pose through the midpoint
+    /// rotation), then the velocity at the end extrapolated by half a step with `a`.
+    fn leapfrog(&self, r: &Rates, prev: &Kick, h: f64) -> State {
+        let mut s = *self;
+        s.time += h;
+        let c = 0.5 * (prev.h + h);
+        let v_half = self.v - prev.v + r.v * c;
+        let w_half = self.w - prev.w + r.w * c;
+        for leg in 0..LEGS {
+            for j in 0..2 {
+                let qd_half = self.qd[leg][j] - prev.qd[leg][j] + r.qd[leg][j] * c;
+                s.q[leg][j] += qd_half * h;
+                s.qd[leg][j] = qd_half + 0.5 * h * r.qd[leg][j];
+            }
+        }
+        let mid = self.orientation * UnitQuaternion::from_scaled_axis(w_half * (0.5 * h));
+        s.position += mid * v_half * h;
+        s.orientation = self.orientation * UnitQuaternion::from_scaled_axis(w_half * h);
+        s.v = v_half + r.v * (0.5 * h);
+        s.w = w_half + r.w * (0.5 * h);
+        s
+    }
+
     fn is_finite(&self) -> bool {
         self.position
             .iter()
@@ -293,6 +350,13 @@ pub struct Plant {
     crashed: bool,
     max_body_penetration: f64,
     diverged: bool,
+    /// A foot may touch down or lift off in the next step (its contact state differs at the
+    /// position one step ahead).
+    contact_change_ahead: bool,
+    /// The last leapfrog half kick, `None` before the first step.
+    kick: Option<Kick>,
+    /// Leg kinematics at the committed state (from [`Self::commit_contacts`]).
+    legs: [LegKin; LEGS],
 }
 
 impl Plant {
@@ -360,6 +424,9 @@ impl Plant {
             crashed: false,
             max_body_penetration: 0.0,
             diverged: false,
+            kick: None,
+            legs: [LegKin::default(); LEGS],
+            contact_change_ahead: false,
         };
         if let Rig::Pulley(p) = &plant.rig {
             // Fixed point straight above the attachment; rope length such that it carries the
@@ -418,15 +485,22 @@ impl Plant {
     /// Update the contact states (anchors, touchdown points, flags) for the current state.
     fn commit_contacts(&mut self) {
         let s = self.s;
+        let mut change = false;
         for leg in 0..LEGS {
             let lk = dynamics::leg_kinematics(&self.model, leg, s.q[leg], s.qd[leg]);
+            self.legs[leg] = lk;
             let p = s.position + s.orientation * lk.foot;
             let vel = Self::point_velocity(&s, &lk.foot, &lk.foot_dot);
             self.feet[leg].update(&self.params.foot_contact, &self.terrain, &p, &vel);
+            let ahead = p + vel * (1.5 * self.params.dt);
+            change |= self.terrain.penetration(&ahead).is_some() != self.feet[leg].in_contact;
         }
+        self.contact_change_ahead = change;
         let mut any = false;
         let mut deepest: f64 = 0.0;
-        for bp in &self.body_points {
+        // As in `evaluate`: no point of the box can touch while its bounding sphere is clear.
+        let near = !self.terrain.clear_of(&s.position, self.body_radius);
+        for bp in self.body_points.iter().filter(|_| near) {
             if let Some(pen) = self.terrain.penetration(&(s.position + s.orientation * bp)) {
                 any = true;
                 deepest = deepest.max(pen.depth);
@@ -490,21 +564,36 @@ impl Plant {
     /// Time derivative of state `s` under `joint_torque`. Contact anchors are those of the last
     /// committed step (a stage may re-anchor its own copy). `None` if the equations are singular.
     fn evaluate(&self, s: &State, joint_torque: &[[f64; 2]; 4]) -> Option<Evaluation> {
+        self.evaluate_with(s, joint_torque, false)
+    }
+
+    /// [`Self::evaluate`]; with `committed` the state is the committed one (`self.s`) and the
+    /// leg kinematics and foot forces of the last commit are reused instead of recomputed.
+    fn evaluate_with(
+        &self,
+        s: &State,
+        joint_torque: &[[f64; 2]; 4],
+        committed: bool,
+    ) -> Option<Evaluation> {
         let rot = s.orientation.to_rotation_matrix();
         let g_b = rot.inverse_transform_vector(&Vector3::new(0.0, 0.0, -self.params.gravity));
         let mut eq = Equations::begin(&self.model, &s.v, &s.w, &g_b);
         // One leg at a time: its kinematics, its share of the equations, its foot contact (on a
         // copy of the contact state: anchors move only when a step is committed).
         for (leg, torque) in joint_torque.iter().enumerate() {
-            let mut contact = self.feet[leg];
-            let foot = &mut contact;
-            let lk = dynamics::leg_kinematics(&self.model, leg, s.q[leg], s.qd[leg]);
+            let (lk, contact) = if committed {
+                (self.legs[leg], self.feet[leg])
+            } else {
+                let lk = dynamics::leg_kinematics(&self.model, leg, s.q[leg], s.qd[leg]);
+                let mut contact = self.feet[leg];
+                let p = s.position + rot * lk.foot;
+                let vel = rot * (s.v + s.w.cross(&lk.foot) + lk.foot_dot);
+                contact.update(&self.params.foot_contact, &self.terrain, &p, &vel);
+                (lk, contact)
+            };
             eq.add_leg(&self.model, leg, &lk);
-            let p = s.position + rot * lk.foot;
-            let vel = rot * (s.v + s.w.cross(&lk.foot) + lk.foot_dot);
-            let f = foot.update(&self.params.foot_contact, &self.terrain, &p, &vel);
-            if foot.in_contact {
-                eq.add_foot_force(leg, &lk, &rot.inverse_transform_vector(&f));
+            if contact.in_contact {
+                eq.add_foot_force(leg, &lk, &rot.inverse_transform_vector(&contact.force));
             }
             for (j, &tau) in torque.iter().enumerate() {
                 let tau = if tau.is_finite() { tau } else { 0.0 };
@@ -590,6 +679,7 @@ impl Plant {
             Integrator::SemiImplicitEuler => self
                 .evaluate(&s0, joint_torque)
                 .map(|k| (s0.semi_implicit(&k.rates, dt), k.specific_force, k.thrust)),
+            Integrator::Leapfrog => self.leapfrog_step(&s0, joint_torque, dt),
         };
         let Some((s1, specific_force, thrust)) = next else {
             self.diverged = true;
@@ -607,6 +697,50 @@ impl Plant {
         self.specific_force = specific_force;
         self.rig_state.thrust = thrust;
         self.commit_contacts();
+    }
+
+    /// Number of leapfrog sub-steps for the next step from `s`: stiff penalty forces (a joint
+    /// at or about to reach its end stop, the body box touching) get [`STIFF_SUBSTEPS`], a foot
+    /// touching or about to touch [`CONTACT_SUBSTEPS`], flight one.
+    fn substeps(&self, s: &State, dt: f64) -> usize {
+        let stop = self.params.legs.stop_angle;
+        let at_stop =
+            s.q.iter()
+                .flatten()
+                .zip(s.qd.iter().flatten())
+                .any(|(q, qd)| q.abs() + qd.abs() * dt >= stop);
+        if at_stop || self.body_contact {
+            STIFF_SUBSTEPS
+        } else if self.contact_change_ahead || self.feet.iter().any(|f| f.in_contact) {
+            CONTACT_SUBSTEPS
+        } else {
+            1
+        }
+    }
+
+    /// One leapfrog step of `dt` in [`Self::substeps`] equal sub-steps.
+    fn leapfrog_step(
+        &mut self,
+        s0: &State,
+        joint_torque: &[[f64; 2]; 4],
+        dt: f64,
+    ) -> Option<(State, Vector3<f64>, f64)> {
+        let n = self.substeps(s0, dt);
+        let h = dt / n as f64;
+        let mut s = *s0;
+        let mut sf = Vector3::zeros();
+        let mut thrust = 0.0;
+        for i in 0..n {
+            let k = self.evaluate_with(&s, joint_torque, i == 0)?;
+            let prev = self.kick.unwrap_or_else(|| Kick::of(&k.rates, h));
+            s = s.leapfrog(&k.rates, &prev, h);
+            self.kick = Some(Kick::of(&k.rates, h));
+            sf += k.specific_force / n as f64;
+            if i == 0 {
+                thrust = k.thrust;
+            }
+        }
+        Some((s, sf, thrust))
     }
 
     /// Joint angles [leg][hip, knee] in the servo convention (rad).

@@ -160,6 +160,9 @@ pub enum Integrator {
     Rk4,
     /// Semi-implicit (symplectic) Euler: one evaluation per step, first order.
     SemiImplicitEuler,
+    /// Leapfrog (velocity Verlet with the velocity extrapolated from the last two
+    /// accelerations): one evaluation per step, second order.
+    Leapfrog,
 }
 
 /// Every physical parameter of the plant.
