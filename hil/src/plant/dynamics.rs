@@ -116,11 +116,8 @@ impl Model {
     /// Link inertia about its CoM in the body frame for a link along `u`: eq. 3.37, the principal
     /// inertia rotated about the joint (x) axis by the link angle.
     fn link_inertia(&self, link: usize, u: &Vector3<f64>) -> Matrix3<f64> {
-        // u lies in the y-z plane (joints turn about x): only that block depends on the angle.
-        let (p, a) = (self.i_perp[link], self.i_axial[link]);
-        let k = a - p;
-        let (yy, yz, zz) = (p + k * u.y * u.y, k * u.y * u.z, p + k * u.z * u.z);
-        Matrix3::new(p, 0.0, 0.0, 0.0, yy, yz, 0.0, yz, zz)
+        let uu = u * u.transpose();
+        (Matrix3::identity() - uu) * self.i_perp[link] + uu * self.i_axial[link]
     }
 }
 
