@@ -158,14 +158,11 @@ pub(crate) fn leg_kinematics(m: &Model, leg: usize, q: [f64; 2], qd: [f64; 2]) -
     let (l1, l2) = (m.len[0], m.len[1]);
     let (phi0, phi1) = (q[0], q[0] + q[1]);
     let (w0, w1) = (qd[0], qd[0] + qd[1]);
-    let (u0, u1) = (
-        kinematics::link_direction(phi0),
-        kinematics::link_direction(phi1),
-    );
-    let (d0, d1) = (
-        kinematics::link_direction_derivative(phi0),
-        kinematics::link_direction_derivative(phi1),
-    );
+    // One sin/cos pair per link: the direction u = (0, s, -c) and its derivative (0, c, s).
+    let (s0, c0) = phi0.sin_cos();
+    let (s1, c1) = phi1.sin_cos();
+    let (u0, u1) = (Vector3::new(0.0, s0, -c0), Vector3::new(0.0, s1, -c1));
+    let (d0, d1) = (Vector3::new(0.0, c0, s0), Vector3::new(0.0, c1, s1));
     let zero = Vector3::zeros();
     let jv_up = [d0 * (0.5 * l1), zero];
     let jv_lo = [d0 * l1 + d1 * (0.5 * l2), d1 * (0.5 * l2)];
