@@ -1,8 +1,8 @@
 //! `landing-gear land`: the simulator and the daemon in one process, connected through real
-//! ptys, performing one landing and summarising it.
+//! ptys (or in-memory links, [`Wire::Memory`]), performing one landing and summarising it.
 //!
-//! The daemon side is exactly what `run` uses against the prototype; it sees two serial devices
-//! and nothing else. The summary's ground-truth part (CoM height, drift, slip, body contact)
+//! The daemon side is exactly what `run` uses against the prototype; it sees two byte streams
+//! (serial devices over ptys) and nothing else. The summary's ground-truth part (CoM height, drift, slip, body contact)
 //! comes from the simulator's plant, which the daemon itself never reads.
 
 use std::path::PathBuf;
@@ -13,7 +13,7 @@ use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::faults::FaultConfig;
 use landing_gear_hil::plant::GroundTruth;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{self, PtyLinks, ServeConfig, SimHandle};
+use landing_gear_hil::serve::{self, PtyLinks, ServeConfig, ServeError, SimHandle};
 use landing_gear_protocol::link::{Arrangement, Pacing};
 use serde::Serialize;
 
@@ -93,6 +93,20 @@ pub struct LandOptions {
     pub faults: Option<String>,
     /// Time to keep running after the lock to measure the final attitude.
     pub settle_after_lock: Duration,
+    /// What connects the daemon to the simulator.
+    pub wire: Wire,
+}
+
+/// What connects the daemon to the simulator in `land`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Wire {
+    /// Kernel ptys served by the simulator's thread: the daemon opens serial devices, as `run` does.
+    #[default]
+    Ptys,
+    /// In-memory duplex links, the simulator a task on the daemon's runtime (run it on a
+    /// current-thread runtime so every lockstep hand-off is a task switch).
+    Memory,
 }
 
 impl Default for LandOptions {
@@ -107,6 +121,7 @@ impl Default for LandOptions {
             single_link: false,
             faults: None,
             settle_after_lock: Duration::from_secs(1),
+            wire: Wire::Ptys,
         }
     }
 }
@@ -636,8 +651,18 @@ pub async fn land_with(
         serve_cfg.fault_seed = faults.effective_seed(plan.seed);
         serve_cfg.faults = faults;
     }
-    let sim = serve::start_pty(board, &serve_cfg, &PtyLinks::default())
-        .map_err(|e| LandError::Sim(e.to_string()))?;
+    let (sim, served) = match opts.wire {
+        Wire::Ptys => (
+            serve::start_pty(board, &serve_cfg, &PtyLinks::default())
+                .map_err(|e| LandError::Sim(e.to_string()))?,
+            None,
+        ),
+        Wire::Memory => {
+            let (sim, host, task) = serve::start_memory_task(board, &serve_cfg)
+                .map_err(|e| LandError::Sim(e.to_string()))?;
+            (sim, Some((host, tokio::spawn(task))))
+        }
+    };
 
     let health = Arc::new(LinkHealth::new());
     let pacing = if opts.realtime {
@@ -645,7 +670,6 @@ pub async fn land_with(
     } else {
         Pacing::Lockstep
     };
-    let ports = sim.ports().clone();
     let max_cycles = (scenario.run.duration_s * f64::from(config.cycle.rate_hz)).ceil() as u32;
     let law = config.controller.attitude;
     let rate_hz = config.cycle.rate_hz;
@@ -670,46 +694,56 @@ pub async fn land_with(
         last_truth: None,
         extra,
     };
+    let run = RunLimits {
+        config,
+        pacing,
+        health,
+        settle: opts.settle_after_lock,
+        max_cycles,
+    };
 
-    let driven = match (&ports.bus, &ports.telemetry, &ports.single) {
-        (Some(bus), Some(tel), _) => {
-            let bus_io = open_serial(bus.open_path(), config.link.baud, false)?.stream;
-            let tel_io = open_serial(tel.open_path(), config.link.telemetry_baud, false)?.stream;
-            let mut daemon = Daemon::new(bus_io, tel_io, config, pacing, health)?;
-            daemon.set_port_names(PortNames {
-                bus: bus.open_path().display().to_string(),
-                telemetry: tel.open_path().display().to_string(),
-            });
-            drive(
-                &mut daemon,
-                &mut observer,
-                stop,
-                opts.settle_after_lock,
-                max_cycles,
-            )
-            .await
+    let (driven, sim_task) = match served {
+        None => {
+            let ports = sim.ports().clone();
+            let driven = match (&ports.bus, &ports.telemetry, &ports.single) {
+                (Some(bus), Some(tel), _) => {
+                    let bus_io = open_serial(bus.open_path(), run.config.link.baud, false)?.stream;
+                    let tel_io =
+                        open_serial(tel.open_path(), run.config.link.telemetry_baud, false)?.stream;
+                    let names = PortNames {
+                        bus: bus.open_path().display().to_string(),
+                        telemetry: tel.open_path().display().to_string(),
+                    };
+                    drive_links(bus_io, tel_io, names, run, &mut observer, stop).await
+                }
+                (_, _, Some(single)) => {
+                    let port =
+                        open_serial(single.open_path(), run.config.link.telemetry_baud, false)?
+                            .stream;
+                    let name = single.open_path().display().to_string();
+                    drive_single(port, name, run, &mut observer, stop).await
+                }
+                _ => return Err(LandError::Sim("the simulator served no ports".to_owned())),
+            };
+            (driven, None)
         }
-        (_, _, Some(single)) => {
-            let port = open_serial(single.open_path(), config.link.telemetry_baud, false)?.stream;
-            let link = crate::telemetry_client::SingleLink::spawn(port, health.clone());
-            let bus_io = link.bus;
-            let tel_io = link.telemetry.into_inner();
-            let mut daemon = Daemon::new(bus_io, tel_io, config, pacing, health)?;
-            let name = single.open_path().display().to_string();
-            daemon.set_port_names(PortNames {
-                bus: name.clone(),
-                telemetry: name,
-            });
-            drive(
-                &mut daemon,
-                &mut observer,
-                stop,
-                opts.settle_after_lock,
-                max_cycles,
-            )
-            .await
+        Some((host, task)) => {
+            let driven = match (host.bus, host.telemetry, host.single) {
+                (Some(bus), Some(tel), _) => {
+                    let names = PortNames {
+                        bus: "memory:bus".to_owned(),
+                        telemetry: "memory:telemetry".to_owned(),
+                    };
+                    drive_links(bus, tel, names, run, &mut observer, stop).await
+                }
+                (_, _, Some(single)) => {
+                    drive_single(single, "memory:single".to_owned(), run, &mut observer, stop)
+                        .await
+                }
+                _ => return Err(LandError::Sim("the simulator served no links".to_owned())),
+            };
+            (driven, Some(task))
         }
-        _ => return Err(LandError::Sim("the simulator served no ports".to_owned())),
     };
 
     // A daemon failure (a servo missing at start-up, EEPROM, a vanished port) still gives a
@@ -752,15 +786,21 @@ pub async fn land_with(
             .sqrt();
         }
     }
-    // The daemon's last hold goals may still be on their way through the pty: read the
-    // servos' goal watch once it has stopped changing (this only affects the report).
+    // The daemon's last hold goals may still be on their way to the simulator: read the
+    // servos' goal watch once it has stopped changing (this only affects the report). Over
+    // memory the simulator is a task on this runtime, so yielding lets it serve what is left;
+    // over ptys its thread needs wall time.
     let watch = || {
         sim.with_board(|b| b.goal_watch())
             .map(|w| (w.writes, w.min, w.max))
     };
     let mut seen = watch();
     for _ in 0..20 {
-        tokio::time::sleep(Duration::from_millis(5)).await;
+        if sim_task.is_some() {
+            tokio::task::yield_now().await;
+        } else {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
         let now = watch();
         if now == seen {
             break;
@@ -771,10 +811,75 @@ pub async fn land_with(
     summary.wire_goals_refused = sim.with_board(|b| b.goal_watch()).map(|w| w.refused);
     summary.conclude();
     drop(observer);
-    if let Err(e) = sim.shutdown() {
+    let ended = match sim_task {
+        None => sim.shutdown(),
+        Some(task) => {
+            sim.stop();
+            let outcome = task
+                .await
+                .unwrap_or_else(|e| Err(ServeError::Thread(e.to_string())));
+            drop(sim);
+            outcome
+        }
+    };
+    if let Err(e) = ended {
         tracing::warn!("simulator shutdown: {e}");
     }
     Ok(summary)
+}
+
+/// What one daemon run needs besides its links.
+struct RunLimits {
+    config: DaemonConfig,
+    pacing: Pacing,
+    health: Arc<LinkHealth>,
+    settle: Duration,
+    max_cycles: u32,
+}
+
+/// Runs the daemon over a bus link and a telemetry link (split arrangement).
+async fn drive_links<B, T>(
+    bus: B,
+    telemetry: T,
+    names: PortNames,
+    run: RunLimits,
+    observer: &mut SummaryObserver<'_, '_>,
+    stop: &tokio::sync::watch::Receiver<bool>,
+) -> Result<(StopReason, EndState), LandError>
+where
+    B: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
+    T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
+{
+    let mut daemon = Daemon::new(bus, telemetry, run.config, run.pacing, run.health)?;
+    daemon.set_port_names(names);
+    drive(&mut daemon, observer, stop, run.settle, run.max_cycles).await
+}
+
+/// Runs the daemon over one link that carries the bus inside telemetry frames.
+async fn drive_single<P>(
+    port: P,
+    name: String,
+    run: RunLimits,
+    observer: &mut SummaryObserver<'_, '_>,
+    stop: &tokio::sync::watch::Receiver<bool>,
+) -> Result<(StopReason, EndState), LandError>
+where
+    P: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+{
+    let link = crate::telemetry_client::SingleLink::spawn(port, run.health.clone());
+    let names = PortNames {
+        bus: name.clone(),
+        telemetry: name,
+    };
+    drive_links(
+        link.bus,
+        link.telemetry.into_inner(),
+        names,
+        run,
+        observer,
+        stop,
+    )
+    .await
 }
 
 /// What the daemon's core says at the end of a run.

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use landing_gear::controller::AttitudeLaw;
-use landing_gear::land::{LandError, LandOptions};
+use landing_gear::land::{LandError, LandOptions, Wire};
 
 /// Hardware-in-the-loop bridge for the adaptive robotic landing gear: the landing controller
 /// off-board, the simulator behind a virtual serial device, and the lab's tools.
@@ -25,7 +25,8 @@ or faulted, EEPROM mismatch, a vanished port); 4 tipped or body contact (land, r
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Land once in the simulator through real ptys and print a summary (the default command).
+    /// Land once in the simulator (through real ptys, or `--wire memory`) and print a summary
+    /// (the default command).
     #[command(after_help = EXIT_CODES)]
     Land(LandArgs),
     /// Drive the real prototype (or any pty pair) with the landing controller.
@@ -87,6 +88,16 @@ struct LandArgs {
     /// After the landing, draw the four-panel figure (as `landing-gear plot`) to OUT.png|svg.
     #[arg(long, value_name = "OUT.png|svg")]
     plot: Option<PathBuf>,
+    /// What connects daemon and simulator: kernel ptys, or in-memory links with the simulator
+    /// a task on the daemon's one thread (same daemon, same bytes; no kernel, no thread switch).
+    #[arg(long, value_enum, default_value = "ptys")]
+    wire: WireArg,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum WireArg {
+    Ptys,
+    Memory,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -137,13 +148,25 @@ fn land(args: LandArgs) -> ExitCode {
         config: args.config,
         single_link: args.single_link,
         faults: args.faults,
+        wire: match args.wire {
+            WireArg::Ptys => Wire::Ptys,
+            WireArg::Memory => Wire::Memory,
+        },
         ..LandOptions::default()
     };
     let plan = match opts.plan() {
         Ok(p) => p,
         Err(e) => return fail(e, 2),
     };
-    let rt = match runtime() {
+    // Over memory the simulator is a task: one thread runs it and the daemon, so a lockstep
+    // hand-off is a task switch, not a wake-up of another thread.
+    let rt = match plan.options.wire {
+        Wire::Ptys => runtime(),
+        Wire::Memory => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build(),
+    };
+    let rt = match rt {
         Ok(rt) => rt,
         Err(e) => return fail(e, 1),
     };
@@ -259,6 +282,7 @@ fn main() -> ExitCode {
             record: None,
             note: None,
             plot: None,
+            wire: WireArg::Ptys,
         })
     });
     match command {

@@ -223,13 +223,25 @@ where
             if let Some(event) = self.poll_buffered()? {
                 return Ok(Some(event));
             }
-            // An elapsed deadline still polls the read once: readable bytes are taken.
-            match timeout_at(Instant::now(), self.io.read(&mut self.rx)).await {
-                Ok(read) => {
+            // Poll the read once, without a timer: a timer at "now" fires only at the timer
+            // driver's next millisecond tick, which in lockstep cost an idle millisecond a cycle.
+            let io = &mut self.io;
+            let rx = &mut self.rx;
+            let got = std::future::poll_fn(|cx| {
+                let mut buf = ReadBuf::new(&mut rx[..]);
+                match Pin::new(&mut *io).poll_read(cx, &mut buf) {
+                    Poll::Ready(Ok(())) => Poll::Ready(Some(Ok(buf.filled().len()))),
+                    Poll::Ready(Err(e)) => Poll::Ready(Some(Err(e))),
+                    Poll::Pending => Poll::Ready(None),
+                }
+            })
+            .await;
+            match got {
+                Some(read) => {
                     let k = read.map_err(io_error)?;
                     self.feed(k)?;
                 }
-                Err(_) => return Ok(None),
+                None => return Ok(None),
             }
         }
     }

@@ -34,6 +34,14 @@ struct LinkPath {
     lost: bool,
 }
 
+/// What the serving loop does after a pass.
+enum Pass {
+    /// The run is over.
+    Exit(SimExit),
+    /// Wait for input or this long (`None`: for input only; zero: go round at once).
+    Wait(Option<Duration>),
+}
+
 pub(crate) struct Engine<B: ServedBoard, W: Wire> {
     board: Arc<Mutex<B>>,
     wire: W,
@@ -135,43 +143,51 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
     pub(crate) fn run(mut self) -> Result<SimExit, ServeError> {
         let mut next_tick = TICK;
         loop {
-            if self.stop.load(Ordering::Acquire) {
-                return Ok(SimExit::Stopped);
-            }
-            let now = self.wall_us();
-            let board_now = self.step(now)?;
-            if self.end_us.is_some_and(|end| board_now >= end) {
-                tracing::info!(board_us = board_now, "scenario ended");
-                return Ok(SimExit::ScenarioEnded);
-            }
-            self.check_pace(board_now);
-
-            // Sleep until the next pacing tick, the next delayed byte, or input, whichever is first.
-            let mut wake_at: Option<u64> = match self.pacing {
-                Pacing::Realtime => {
-                    let elapsed = self.start.elapsed();
-                    while next_tick <= elapsed {
-                        next_tick += TICK;
-                    }
-                    Some(u64::try_from(next_tick.as_micros()).unwrap_or(u64::MAX))
-                }
-                Pacing::Lockstep => None,
-            };
-            for due in [
-                self.host.outbound.next_due_us(),
-                self.bus.as_ref().and_then(|b| b.outbound.next_due_us()),
-            ]
-            .into_iter()
-            .flatten()
-            {
-                wake_at = Some(wake_at.map_or(due, |w| w.min(due)));
-            }
-            let now = self.wall_us();
-            let timeout = wake_at.map(|w| Duration::from_micros(w.saturating_sub(now)));
-            if timeout != Some(Duration::ZERO) {
-                self.wire.wait(timeout)?;
+            match self.pass(&mut next_tick)? {
+                Pass::Exit(exit) => return Ok(exit),
+                Pass::Wait(Some(Duration::ZERO)) => {}
+                Pass::Wait(timeout) => self.wire.wait(timeout)?,
             }
         }
+    }
+
+    /// One pass of the serving loop: serve, then say how long to wait (or that the run is over).
+    fn pass(&mut self, next_tick: &mut Duration) -> Result<Pass, ServeError> {
+        if self.stop.load(Ordering::Acquire) {
+            return Ok(Pass::Exit(SimExit::Stopped));
+        }
+        let now = self.wall_us();
+        let board_now = self.step(now)?;
+        if self.end_us.is_some_and(|end| board_now >= end) {
+            tracing::info!(board_us = board_now, "scenario ended");
+            return Ok(Pass::Exit(SimExit::ScenarioEnded));
+        }
+        self.check_pace(board_now);
+
+        // Sleep until the next pacing tick, the next delayed byte, or input, whichever is first.
+        let mut wake_at: Option<u64> = match self.pacing {
+            Pacing::Realtime => {
+                let elapsed = self.start.elapsed();
+                while *next_tick <= elapsed {
+                    *next_tick += TICK;
+                }
+                Some(u64::try_from(next_tick.as_micros()).unwrap_or(u64::MAX))
+            }
+            Pacing::Lockstep => None,
+        };
+        for due in [
+            self.host.outbound.next_due_us(),
+            self.bus.as_ref().and_then(|b| b.outbound.next_due_us()),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            wake_at = Some(wake_at.map_or(due, |w| w.min(due)));
+        }
+        let now = self.wall_us();
+        Ok(Pass::Wait(
+            wake_at.map(|w| Duration::from_micros(w.saturating_sub(now))),
+        ))
     }
 
     /// Real time only: warns (at most every few seconds) when the board has fallen behind the
@@ -465,6 +481,24 @@ impl SinceExt for Option<u64> {
         match *self {
             Some(t) => now.saturating_sub(t) >= period,
             None => true,
+        }
+    }
+}
+
+#[cfg(feature = "tokio")]
+impl<B: ServedBoard> Engine<B, super::wire::MemoryWire> {
+    /// The serving loop as a future on the caller's runtime: the same passes as [`Engine::run`],
+    /// but waiting for input yields to the runtime instead of blocking a thread, so on a
+    /// current-thread runtime the host and the simulator hand the lockstep over without a thread
+    /// switch.
+    pub(crate) async fn run_async(mut self) -> Result<SimExit, ServeError> {
+        let mut next_tick = TICK;
+        loop {
+            match self.pass(&mut next_tick)? {
+                Pass::Exit(exit) => return Ok(exit),
+                Pass::Wait(Some(Duration::ZERO)) => tokio::task::yield_now().await,
+                Pass::Wait(timeout) => self.wire.wait_async(timeout).await,
+            }
         }
     }
 }

@@ -19,12 +19,23 @@ pub const MEMORY_LINK_CAPACITY: usize = 64 * 1024;
 pub(crate) struct Doorbell {
     rung: Mutex<bool>,
     cv: Condvar,
+    /// The same ring for a serving loop that runs as a task (a stored permit: no lost ring).
+    #[cfg(feature = "tokio")]
+    notify: tokio::sync::Notify,
 }
 
 impl Doorbell {
     pub(crate) fn ring(&self) {
         *lock(&self.rung) = true;
         self.cv.notify_all();
+        #[cfg(feature = "tokio")]
+        self.notify.notify_one();
+    }
+
+    /// Resolves at the next ring (or at once if one came since the last wait).
+    #[cfg(feature = "tokio")]
+    pub(crate) fn notified(&self) -> tokio::sync::futures::Notified<'_> {
+        self.notify.notified()
     }
 
     /// Waits until rung (consuming the ring) or until `timeout` passes; `None` waits indefinitely.

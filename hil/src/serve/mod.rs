@@ -7,8 +7,10 @@
 //!   two for the split arrangement (bus + telemetry), one for the single link.
 //! * [`start_memory`] serves it on in-memory [`MemoryLink`]s with the same behaviour.
 //!
-//! Both run the serving loop on a background thread and return a [`SimHandle`] to read the
-//! board's state (ground truth) while it runs, stop it, and learn how it ended.
+//! * [`start_memory_task`] serves the in-memory links from a task on the caller's runtime.
+//!
+//! The first two run the serving loop on a background thread; all three return a
+//! [`SimHandle`] to read the board's state (ground truth) while it runs and to stop it.
 //!
 //! Pacing ([`ServeConfig::pacing`], the protocol crate's [`Pacing`]): in real time the loop
 //! advances the board to the wall-clock time times [`ServeConfig::time_scale`] at about 1 kHz
@@ -259,6 +261,8 @@ pub struct SimHandle<B: ServedBoard> {
     counters: Arc<Mutex<LinkCounters>>,
     ports: SimPorts,
     thread: Option<JoinHandle<Result<SimExit, ServeError>>>,
+    /// Served as a task ([`start_memory_task`]): set when the task's loop has ended.
+    task_done: Option<Arc<AtomicBool>>,
     outcome: Option<Result<SimExit, String>>,
 }
 
@@ -300,11 +304,22 @@ impl<B: ServedBoard> SimHandle<B> {
 
     /// True once the serving loop has ended (stopped, scenario over, or failed).
     pub fn is_finished(&self) -> bool {
-        thread_done(&self.thread)
+        match &self.task_done {
+            Some(done) => done.load(Ordering::Acquire),
+            None => thread_done(&self.thread),
+        }
     }
 
     /// Waits for the serving loop to end and tells why. The board stays readable afterwards.
+    ///
+    /// A simulator served as a task ([`start_memory_task`]) has no thread to wait for: its
+    /// outcome is the task's output, and this returns [`ServeError::Thread`] saying so.
     pub fn wait(&mut self) -> Result<SimExit, ServeError> {
+        if self.task_done.is_some() {
+            return Err(ServeError::Thread(
+                "served as a task: its outcome is the task's output".to_owned(),
+            ));
+        }
         if let Some(t) = self.thread.take() {
             let outcome = match t.join() {
                 Ok(Ok(exit)) => Ok(exit),
@@ -344,6 +359,10 @@ impl<B: ServedBoard> SimHandle<B> {
 
 impl<B: ServedBoard> Drop for SimHandle<B> {
     fn drop(&mut self) {
+        if self.task_done.is_some() {
+            // The task ends at its next pass; whoever spawned it collects the outcome.
+            self.stop();
+        }
         if let Some(t) = self.thread.take() {
             self.stop.store(true, Ordering::Release);
             self.bell.ring();
@@ -385,6 +404,7 @@ fn spawn<B: ServedBoard, W: wire::Wire + 'static>(
         counters,
         ports,
         thread: Some(thread),
+        task_done: None,
         outcome: None,
     })
 }
@@ -432,6 +452,64 @@ pub fn start_memory<B: ServedBoard>(
     board: B,
     config: &ServeConfig,
 ) -> Result<(SimHandle<B>, MemoryHost), ServeError> {
+    let (wire, host, doorbell) = memory_wire(&board, config)?;
+    let handle = spawn(
+        board,
+        wire,
+        Bell::Memory(doorbell),
+        config,
+        SimPorts::default(),
+    )?;
+    Ok((handle, host))
+}
+
+/// The serving loop of a simulator served as a task: spawn it on the host's runtime.
+#[cfg(feature = "tokio")]
+pub type SimTask = std::pin::Pin<
+    Box<dyn std::future::Future<Output = Result<SimExit, ServeError>> + Send + 'static>,
+>;
+
+/// Serves `board` on in-memory links as a future instead of a thread: the caller spawns the
+/// returned [`SimTask`] on its own runtime (a current-thread runtime runs host and simulator
+/// on one thread, so every lockstep hand-off is a task switch, not a thread wake-up).
+///
+/// The handle reads the board and stops the loop as for [`start_memory`]; the loop's outcome
+/// is the task's output ([`SimHandle::wait`] does not apply).
+#[cfg(feature = "tokio")]
+pub fn start_memory_task<B: ServedBoard>(
+    board: B,
+    config: &ServeConfig,
+) -> Result<(SimHandle<B>, MemoryHost, SimTask), ServeError> {
+    let (wire, host, doorbell) = memory_wire(&board, config)?;
+    let board = Arc::new(Mutex::new(board));
+    let stop = Arc::new(AtomicBool::new(false));
+    let counters = Arc::new(Mutex::new(LinkCounters::default()));
+    let done = Arc::new(AtomicBool::new(false));
+    let engine = Engine::new(board.clone(), wire, config, stop.clone(), counters.clone());
+    let finished = done.clone();
+    let task: SimTask = Box::pin(async move {
+        let outcome = engine.run_async().await;
+        finished.store(true, Ordering::Release);
+        outcome
+    });
+    let handle = SimHandle {
+        board,
+        stop,
+        bell: Bell::Memory(doorbell),
+        counters,
+        ports: SimPorts::default(),
+        thread: None,
+        task_done: Some(done),
+        outcome: None,
+    };
+    Ok((handle, host, task))
+}
+
+/// The simulator's and the host's ends of in-memory links for `board`'s arrangement.
+fn memory_wire<B: ServedBoard>(
+    board: &B,
+    config: &ServeConfig,
+) -> Result<(MemoryWire, MemoryHost, Arc<memory::Doorbell>), ServeError> {
     config.validate()?;
     let doorbell = Arc::new(memory::Doorbell::default());
     let pair = || MemoryLink::pair_with(None, Some(doorbell.clone()));
@@ -466,12 +544,5 @@ pub fn start_memory<B: ServedBoard>(
             (wire, host)
         }
     };
-    let handle = spawn(
-        board,
-        wire,
-        Bell::Memory(doorbell),
-        config,
-        SimPorts::default(),
-    )?;
-    Ok((handle, host))
+    Ok((wire, host, doorbell))
 }

@@ -192,6 +192,27 @@ impl MemoryWire {
     }
 }
 
+impl MemoryWire {
+    /// [`Wire::wait`] for a serving loop that runs as a task: yields to the runtime until a
+    /// host write or the stop bell rings the doorbell, or `timeout` passes.
+    #[cfg(feature = "tokio")]
+    pub(crate) async fn wait_async(&mut self, timeout: Option<Duration>) {
+        let pending = self.host.iter().chain(&self.bus).any(|l| l.available() > 0);
+        if pending {
+            // Input is waiting: let the host run, then serve it.
+            tokio::task::yield_now().await;
+            return;
+        }
+        let rung = self.bell.notified();
+        match timeout {
+            None => rung.await,
+            Some(t) => {
+                let _ = tokio::time::timeout(t, rung).await;
+            }
+        }
+    }
+}
+
 impl Wire for MemoryWire {
     fn wait(&mut self, timeout: Option<Duration>) -> Result<(), ServeError> {
         let pending = self.host.iter().chain(&self.bus).any(|l| l.available() > 0);
