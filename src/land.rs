@@ -737,8 +737,7 @@ pub async fn land_with(
                     drive_links(bus, tel, names, run, &mut observer, stop).await
                 }
                 (_, _, Some(single)) => {
-                    drive_single(single, "memory:single".to_owned(), run, &mut observer, stop)
-                        .await
+                    drive_single(single, "memory:single".to_owned(), run, &mut observer, stop).await
                 }
                 _ => return Err(LandError::Sim("the simulator served no links".to_owned())),
             };

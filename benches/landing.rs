@@ -1,0 +1,77 @@
+//! Whole landings per second: `land` on slope20 with PD (lockstep, default seed), over the
+//! in-memory wire on one current-thread runtime (simulator and daemon as tasks on one core) and,
+//! for comparison, over ptys (the simulator's own thread, a two-worker runtime as `land` uses).
+//!
+//! Reported as time per landing; landings per second = 1 / that. The memory wire is also
+//! reported in CPU time of the one thread that runs it (`cpu`): on a machine shared with other
+//! work, wall time includes the time the scheduler gave to others, CPU time does not.
+
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use landing_gear::controller::AttitudeLaw;
+use landing_gear::land::{land, LandOptions, Wire};
+
+fn landing(c: &mut Criterion, wire: Wire) {
+    let rt = match wire {
+        Wire::Memory => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build(),
+        Wire::Ptys => tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build(),
+    }
+    .expect("runtime");
+    let plan = LandOptions {
+        scenario: "slope20".to_owned(),
+        controller: Some(AttitudeLaw::Pd),
+        wire,
+        ..LandOptions::default()
+    }
+    .plan()
+    .expect("plan");
+    let (_stop_tx, stop) = tokio::sync::watch::channel(false);
+    // The benchmark is only meaningful for the landing the README reports: check it once.
+    let first = rt.block_on(land(&plan, None, &stop)).expect("landing");
+    assert!(first.locked, "slope20 PD must lock: {}", first.verdict);
+    c.bench_function(&format!("land slope20 pd, wire {wire:?}"), |b| {
+        b.iter(|| rt.block_on(land(&plan, None, &stop)).expect("landing"))
+    });
+    if wire == Wire::Memory {
+        // Simulator and daemon both run on this thread (current-thread runtime, block_on here).
+        c.bench_function("land slope20 pd, wire Memory, cpu", |b| {
+            b.iter_custom(|iters| {
+                let start = thread_cpu_time();
+                for _ in 0..iters {
+                    rt.block_on(land(&plan, None, &stop)).expect("landing");
+                }
+                thread_cpu_time().saturating_sub(start)
+            })
+        });
+    }
+}
+
+/// CPU time consumed by the calling thread so far.
+fn thread_cpu_time() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_THREAD_CPUTIME_ID needs nothing else.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+fn landings(c: &mut Criterion) {
+    landing(c, Wire::Memory);
+    landing(c, Wire::Ptys);
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(10).measurement_time(Duration::from_secs(8));
+    targets = landings
+}
+criterion_main!(benches);
