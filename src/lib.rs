@@ -21,5 +21,6 @@ pub mod run;
 pub mod safety;
 pub mod signals;
 pub mod sim;
+pub mod sweep;
 pub mod telemetry_client;
 pub mod transport;

@@ -47,6 +47,9 @@ enum Command {
     /// Replay a recording against the simulated servos (--against sim) or today's controller
     /// (--controller).
     Replay(landing_gear::record::ReplayArgs),
+    /// Land over a grid of scenario parameters x controllers x seeds, in parallel, over the
+    /// in-memory wire; results.csv and the envelope figure (`sweep merge` joins shards).
+    Sweep(landing_gear::sweep::SweepArgs),
 }
 
 /// Arguments of `landing-gear land`.
@@ -332,6 +335,40 @@ fn main() -> ExitCode {
             }
         }
         Command::Replay(args) => replay(args),
+        Command::Sweep(args) => sweep(args),
+    }
+}
+
+fn sweep(args: landing_gear::sweep::SweepArgs) -> ExitCode {
+    use landing_gear::sweep::SweepCommand;
+    let mut stdout = std::io::stdout();
+    match &args.merge {
+        Some(SweepCommand::Merge { dirs, out }) => match landing_gear::sweep::merge(dirs, out) {
+            Ok(rows) => {
+                let _ = writeln!(
+                    stdout,
+                    "merged {rows} rows into {}",
+                    out.join("results.csv").display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                let code = e.exit_code();
+                fail(e, code)
+            }
+        },
+        None => match landing_gear::sweep::run_sweep(&args) {
+            Ok(report) => {
+                let out = args.out.clone().unwrap_or_default();
+                let _ =
+                    stdout.write_all(landing_gear::sweep::report_text(&report, &out).as_bytes());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                let code = e.exit_code();
+                fail(e, code)
+            }
+        },
     }
 }
 

@@ -320,6 +320,11 @@ impl Scenario {
         Self::from_toml_str(source, file)
     }
 
+    /// The TOML text this scenario was parsed from (what `sweep --vary` edits and re-parses).
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
     /// A built-in name or a file path.
     pub fn resolve(name_or_path: &str) -> Result<Scenario, ScenarioError> {
         if BUILTIN.contains(&name_or_path) {

@@ -252,7 +252,7 @@ pub fn panel_rows(width: u32, height: u32) -> [Range<u32>; 4] {
 }
 
 /// Registers the embedded DejaVu fonts with plotters once per process.
-fn fonts() -> Result<(), String> {
+pub(crate) fn fonts() -> Result<(), String> {
     static DONE: OnceLock<Result<(), String>> = OnceLock::new();
     DONE.get_or_init(|| {
         let err = |_| "cannot load the embedded DejaVu font".to_owned();
