@@ -480,10 +480,11 @@ fn row(def: &SweepDef, index: usize, values: &[f64], seed: u64, s: &LandSummary)
     r
 }
 
+/// CSV rows by their grid index.
+type Rows = BTreeMap<usize, Vec<String>>;
+
 /// Reads `DIR/results.csv`: its header and rows by index (none when the file does not exist).
-fn read_results(
-    dir: &Path,
-) -> Result<Option<(Vec<String>, BTreeMap<usize, Vec<String>>)>, SweepError> {
+fn read_results(dir: &Path) -> Result<Option<(Vec<String>, Rows)>, SweepError> {
     let path = dir.join(RESULTS);
     if !path.exists() {
         return Ok(None);
@@ -638,8 +639,8 @@ pub fn run_sweep(args: &SweepArgs) -> Result<SweepReport, SweepError> {
     let mut scenarios: BTreeMap<String, Scenario> = BTreeMap::new();
     for (_, _, values, _) in &points {
         let key = format!("{values:?}");
-        if !scenarios.contains_key(&key) {
-            scenarios.insert(key, varied(&base, &def.vary, values)?);
+        if let std::collections::btree_map::Entry::Vacant(slot) = scenarios.entry(key) {
+            slot.insert(varied(&base, &def.vary, values)?);
         }
     }
     let template = LandOptions {
