@@ -90,10 +90,13 @@ fn shards_merged_equal_an_unsharded_run_and_a_rerun_skips_written_rows() {
     }
 }
 
+/// One change to otherwise good arguments.
+type Edit = fn(&mut SweepArgs);
+
 #[test]
 fn bad_keys_values_and_flags_are_usage_errors() {
     let out = scratch("bad");
-    let cases: [(&str, fn(&mut SweepArgs)); 8] = [
+    let cases: [(&str, Edit); 8] = [
         ("unknown key", |a| {
             a.vary = vec!["terrain.bogus=1".to_owned()]
         }),
