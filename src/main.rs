@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use landing_gear::controller::AttitudeLaw;
-use landing_gear::land::{LandError, LandOptions};
+use landing_gear::land::{LandError, LandOptions, Wire};
 
 /// Hardware-in-the-loop bridge for the adaptive robotic landing gear: the landing controller
 /// off-board, the simulator behind a virtual serial device, and the lab's tools.
@@ -36,7 +36,8 @@ or output file that cannot be used (unreadable recording, unknown channel or sce
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Land once in the simulator through real ptys and print a summary (the default command).
+    /// Land once in the simulator (through real ptys, or `--wire memory`) and print a summary
+    /// (the default command).
     Land(LandArgs),
     /// Drive the real prototype (or any pty pair) with the landing controller.
     Run(landing_gear::run::RunArgs),
@@ -55,6 +56,9 @@ enum Command {
     /// Replay a recording against the simulated servos (--against sim) or today's controller
     /// (--controller).
     Replay(landing_gear::record::ReplayArgs),
+    /// Land over a grid of scenario parameters x controllers x seeds, in parallel, over the
+    /// in-memory wire; results.csv and the envelope figure (`sweep merge` joins shards).
+    Sweep(landing_gear::sweep::SweepArgs),
 }
 
 /// Arguments of `landing-gear land`.
@@ -97,6 +101,16 @@ struct LandArgs {
     /// After the landing, draw the four-panel figure (as `landing-gear plot`) to OUT.png|svg.
     #[arg(long, value_name = "OUT.png|svg")]
     plot: Option<PathBuf>,
+    /// What connects daemon and simulator: kernel ptys, or in-memory links with the simulator
+    /// a task on the daemon's one thread (same daemon, same bytes; no kernel, no thread switch).
+    #[arg(long, value_enum, default_value = "ptys")]
+    wire: WireArg,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum WireArg {
+    Ptys,
+    Memory,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -150,6 +164,10 @@ fn land(args: LandArgs) -> ExitCode {
         config: args.config,
         single_link: args.single_link,
         faults: args.faults,
+        wire: match args.wire {
+            WireArg::Ptys => Wire::Ptys,
+            WireArg::Memory => Wire::Memory,
+        },
         ..LandOptions::default()
     };
     let plan = match opts.plan() {
@@ -163,7 +181,15 @@ fn land(args: LandArgs) -> ExitCode {
             return fail(e, code);
         }
     }
-    let rt = match runtime() {
+    // Over memory the simulator is a task: one thread runs it and the daemon, so a lockstep
+    // hand-off is a task switch, not a wake-up of another thread.
+    let rt = match plan.options.wire {
+        Wire::Ptys => runtime(),
+        Wire::Memory => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build(),
+    };
+    let rt = match rt {
         Ok(rt) => rt,
         Err(e) => {
             return fail(
@@ -295,6 +321,7 @@ fn main() -> ExitCode {
             record: None,
             note: None,
             plot: None,
+            wire: WireArg::Ptys,
         })
     });
     match command {
@@ -354,6 +381,40 @@ fn main() -> ExitCode {
             }
         }
         Command::Replay(args) => replay(args),
+        Command::Sweep(args) => sweep(args),
+    }
+}
+
+fn sweep(args: landing_gear::sweep::SweepArgs) -> ExitCode {
+    use landing_gear::sweep::SweepCommand;
+    let mut stdout = std::io::stdout();
+    match &args.merge {
+        Some(SweepCommand::Merge { dirs, out }) => match landing_gear::sweep::merge(dirs, out) {
+            Ok(rows) => {
+                let _ = writeln!(
+                    stdout,
+                    "merged {rows} rows into {}",
+                    out.join("results.csv").display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                let code = e.exit_code();
+                fail(e, code)
+            }
+        },
+        None => match landing_gear::sweep::run_sweep(&args) {
+            Ok(report) => {
+                let out = args.out.clone().unwrap_or_default();
+                let _ =
+                    stdout.write_all(landing_gear::sweep::report_text(&report, &out).as_bytes());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                let code = e.exit_code();
+                fail(e, code)
+            }
+        },
     }
 }
 
