@@ -463,6 +463,12 @@ impl CycleCore {
         &self.controller
     }
 
+    /// Asks the controller for a landing reset at its next step (the gear lifted, as a flight
+    /// controller says): see [`Controller::request_landing_reset`].
+    pub fn request_landing_reset(&mut self) {
+        self.controller.request_landing_reset();
+    }
+
     /// The joint limits every goal is clamped to.
     pub fn limits(&self) -> &JointLimits {
         &self.limits

@@ -216,6 +216,11 @@ pub trait Observer {
     fn on_cycle(&mut self, report: &CycleReport<'_>);
     /// Called for each event, with the host time and the board time when known.
     fn on_event(&mut self, host_time: Duration, board_time_us: Option<u64>, event: &DaemonEvent);
+    /// Polled once per cycle before the sample is handled: true asks for a landing reset (the
+    /// gear lifted, as a flight controller says; `--mavlink`). Most observers never ask.
+    fn take_landing_reset(&mut self) -> bool {
+        false
+    }
 }
 
 /// An observer that ignores everything.
@@ -820,6 +825,9 @@ where
         };
         if sample.is_some() {
             self.last_sample = sample;
+        }
+        if observer.take_landing_reset() {
+            self.core.request_landing_reset();
         }
         let plan = self.core.handle_sample(now, sample.as_ref());
         self.drain_events(observer);

@@ -378,6 +378,9 @@ impl Observer for PlainObserver<'_> {
     fn on_event(&mut self, host_time: Duration, board_time_us: Option<u64>, event: &DaemonEvent) {
         self.0.on_event(host_time, board_time_us, event);
     }
+    fn take_landing_reset(&mut self) -> bool {
+        self.0.take_landing_reset()
+    }
 }
 
 impl LandObserver for PlainObserver<'_> {}
@@ -501,6 +504,12 @@ impl Observer for SummaryObserver<'_, '_> {
         if let Some(extra) = self.extra.as_deref_mut() {
             extra.on_event(host_time, board_time_us, event);
         }
+    }
+
+    fn take_landing_reset(&mut self) -> bool {
+        self.extra
+            .as_deref_mut()
+            .is_some_and(|e| e.take_landing_reset())
     }
 }
 

@@ -16,6 +16,8 @@ pub mod cycle;
 pub mod daemon;
 pub mod health;
 pub mod land;
+pub mod mavlink_link;
+pub mod observe;
 pub mod record;
 pub mod run;
 pub mod safety;

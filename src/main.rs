@@ -87,6 +87,8 @@ struct LandArgs {
     /// After the landing, draw the four-panel figure (as `landing-gear plot`) to OUT.png|svg.
     #[arg(long, value_name = "OUT.png|svg")]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    mavlink: landing_gear::mavlink_link::MavlinkArgs,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -154,22 +156,35 @@ fn land(args: LandArgs) -> ExitCode {
         })
     });
     let note = args.note.clone().unwrap_or_default();
+    let mut mavlink = match landing_gear::mavlink_link::MavlinkLink::from_args(&args.mavlink) {
+        Ok(m) => m,
+        Err(e) => return fail(&e, e.exit_code()),
+    };
     let result: Result<_, LandOrRecord> = rt.block_on(async {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
             landing_gear::signals::wait_for_stop().await;
             let _ = stop_tx.send(true);
         });
+        let extra = mavlink
+            .as_mut()
+            .map(|m| m as &mut dyn landing_gear::daemon::Observer);
         match &record_path {
-            Some(path) => landing_gear::record::record_landing(&plan, path, &note, &stop_rx)
-                .await
-                .map(|(summary, _)| summary)
-                .map_err(LandOrRecord::from),
-            None => landing_gear::land::land(&plan, None, &stop_rx)
+            Some(path) => {
+                landing_gear::record::record_landing_with(&plan, path, &note, &stop_rx, extra)
+                    .await
+                    .map(|(summary, _)| summary)
+                    .map_err(LandOrRecord::from)
+            }
+            None => landing_gear::land::land(&plan, extra, &stop_rx)
                 .await
                 .map_err(LandOrRecord::Land),
         }
     });
+    // The daemon has stopped: the link's last messages go out before the summary.
+    if let Some(m) = mavlink {
+        m.finish();
+    }
     if let (Some(out), Some(path), Ok(_)) = (&args.plot, &record_path, &result) {
         let plotted = landing_gear::record::run_plot_to(
             &landing_gear::record::PlotArgs {
@@ -259,6 +274,7 @@ fn main() -> ExitCode {
             record: None,
             note: None,
             plot: None,
+            mavlink: Default::default(),
         })
     });
     match command {

@@ -44,6 +44,8 @@ pub struct RunArgs {
     /// Operator note stored in the recording.
     #[arg(long, value_name = "TEXT")]
     pub note: Option<String>,
+    #[command(flatten)]
+    pub mavlink: crate::mavlink_link::MavlinkArgs,
 }
 
 /// Errors of `run`.
@@ -64,6 +66,9 @@ pub enum RunError {
     /// Recording failed.
     #[error(transparent)]
     Record(#[from] crate::record::RecordError),
+    /// `--mavlink` failed to open (exit code 2 for a bad address, 3 for the socket or port).
+    #[error(transparent)]
+    Mavlink(#[from] crate::mavlink_link::MavlinkError),
 }
 
 impl RunError {
@@ -72,6 +77,7 @@ impl RunError {
         match self {
             Self::Config(_) | Self::Usage(_) => 2,
             Self::Transport(_) | Self::Daemon(_) | Self::Record(_) => 3,
+            Self::Mavlink(e) => e.exit_code(),
         }
     }
 }
@@ -191,7 +197,21 @@ pub async fn run(args: RunArgs) -> Result<RunOutcome, RunError> {
         }
         None => None,
     };
-    let driven = drive_session(&args, cfg, pacing, health, &stop_rx, recorder.as_mut()).await;
+    let mut mavlink = crate::mavlink_link::MavlinkLink::from_args(&args.mavlink)?;
+    let driven = drive_session(
+        &args,
+        cfg,
+        pacing,
+        health,
+        &stop_rx,
+        recorder.as_mut(),
+        mavlink.as_mut(),
+    )
+    .await;
+    // The daemon has stopped: joining the link's threads slows no cycle.
+    if let Some(m) = mavlink {
+        let _ = tokio::task::spawn_blocking(move || m.finish()).await;
+    }
     // Close the recording cleanly whatever happened (Ctrl-C/SIGTERM end `run` normally).
     if let Some(r) = recorder {
         let summary = r.finish()?;
@@ -207,6 +227,7 @@ async fn drive_session(
     health: Arc<LinkHealth>,
     stop_rx: &tokio::sync::watch::Receiver<bool>,
     recorder: Option<&mut crate::record::DaemonRecorder>,
+    mavlink: Option<&mut crate::mavlink_link::MavlinkLink>,
 ) -> Result<RunOutcome, RunError> {
     match cfg.link.arrangement {
         Arrangement::Split => {
@@ -225,7 +246,7 @@ async fn drive_session(
                 bus: bus_path.display().to_string(),
                 telemetry: tel_path.display().to_string(),
             });
-            drive(&mut d, recorder, stop_rx, args.write_eeprom).await
+            drive(&mut d, recorder, mavlink, stop_rx, args.write_eeprom).await
         }
         Arrangement::Single => {
             let path = cfg.link.single_path.clone().ok_or_else(|| {
@@ -239,7 +260,7 @@ async fn drive_session(
                 bus: name.clone(),
                 telemetry: name,
             });
-            drive(&mut d, recorder, stop_rx, args.write_eeprom).await
+            drive(&mut d, recorder, mavlink, stop_rx, args.write_eeprom).await
         }
     }
 }
@@ -247,6 +268,7 @@ async fn drive_session(
 async fn drive<B, T>(
     d: &mut Daemon<B, T>,
     mut recorder: Option<&mut crate::record::DaemonRecorder>,
+    mavlink: Option<&mut crate::mavlink_link::MavlinkLink>,
     stop: &tokio::sync::watch::Receiver<bool>,
     write_eeprom: bool,
 ) -> Result<RunOutcome, RunError>
@@ -263,10 +285,17 @@ where
         r.record_startup(&report);
     }
     let mut none = NoObserver;
-    let observer: &mut dyn Observer = match recorder {
+    let mut none2 = NoObserver;
+    let first: &mut dyn Observer = match recorder {
         Some(r) => r,
         None => &mut none,
     };
+    let second: &mut dyn Observer = match mavlink {
+        Some(m) => m,
+        None => &mut none2,
+    };
+    let mut tee = crate::observe::Tee { first, second };
+    let observer: &mut dyn Observer = &mut tee;
     tracing::info!("running at {:?} per cycle; Ctrl-C to stop", d.period());
     let reason = d.run(observer, stop, None, None).await?;
     tracing::info!(?reason, health = %serde_json::to_string(&d.health()).unwrap_or_default(), "stopped; legs held");

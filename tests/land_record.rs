@@ -8,7 +8,6 @@
 //! CI (`CI` set), where it fails so that a missing install cannot pass silently.
 #![allow(clippy::unwrap_used, clippy::panic)] // tests may unwrap
 
-use std::io::Write;
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_landing-gear");
@@ -18,23 +17,11 @@ const SCRIPT: &str = concat!(
 );
 const NOTE: &str = "bench 3, flat board, rope slack";
 
+#[path = "python_support/mod.rs"]
+mod python_support;
+
 fn python_mcap_ready() -> bool {
-    let probe = Command::new("python3").args(["-c", "import mcap"]).output();
-    let ok = matches!(&probe, Ok(o) if o.status.success());
-    if !ok {
-        let why = match probe {
-            Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_owned(),
-            Err(e) => format!("python3: {e}"),
-        };
-        if std::env::var_os("CI").is_some() {
-            panic!("Python check required under CI: `pip install mcap jsonschema` ({why})");
-        }
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED land_record Python check: `mcap` not importable ({why}); `pip install mcap` to run it"
-        );
-    }
-    ok
+    python_support::python_ready("mcap", "mcap", "land_record Python check")
 }
 
 #[test]

@@ -9,7 +9,6 @@
 #[path = "record_support/mod.rs"]
 mod support;
 
-use std::io::Write;
 use std::path::Path;
 use std::process::Command;
 
@@ -19,27 +18,11 @@ use serde_json::json;
 const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_mcap.py");
 
 /// True when python3 with `mcap` (and `jsonschema`) is available; otherwise skips or fails.
+#[path = "python_support/mod.rs"]
+mod python_support;
+
 fn python_ready() -> bool {
-    let probe = Command::new("python3")
-        .args(["-c", "import mcap, jsonschema"])
-        .output();
-    let ok = matches!(&probe, Ok(o) if o.status.success());
-    if !ok {
-        let why = match probe {
-            Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_owned(),
-            Err(e) => format!("python3: {e}"),
-        };
-        if std::env::var_os("CI").is_some() {
-            panic!("Python check required under CI: `pip install mcap jsonschema` ({why})");
-        }
-        // Straight to stderr: libtest captures eprintln!, and a skip should be seen.
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED record_python: Python `mcap`/`jsonschema` not importable ({why}); \
-             `pip install mcap jsonschema` to run this check"
-        );
-    }
-    ok
+    python_support::python_ready("mcap, jsonschema", "mcap jsonschema", "record_python")
 }
 
 fn run_check(file: &Path, expected: &serde_json::Value) {

@@ -288,6 +288,9 @@ pub struct Controller {
     state: State,
     output: Output,
     initial_output: Output,
+    /// A landing reset asked for from outside (the flight controller says the gear lifted),
+    /// applied at the next step.
+    reset_requested: bool,
 }
 
 impl Controller {
@@ -341,6 +344,7 @@ impl Controller {
             state: State::default(),
             output,
             initial_output: output,
+            reset_requested: false,
         })
     }
 
@@ -374,6 +378,15 @@ impl Controller {
         self.attitude.reset();
         self.state = State::default();
         self.output = self.initial_output;
+        self.reset_requested = false;
+    }
+
+    /// Asks for a landing reset at the next [`Controller::step`], as when a locked gear is
+    /// lifted past `lift_reset_above_mm` (App. C `resetvalues`): touch latches, adjustments,
+    /// lock and attitude-law memory cleared, an [`Event::Reset`] when a landing was under way.
+    /// For a flight controller that knows the gear left the ground before the range finder does.
+    pub fn request_landing_reset(&mut self) {
+        self.reset_requested = true;
     }
 
     /// Only the estimation part of a cycle: clock, range and FSR filters, attitude. The landing
@@ -417,6 +430,9 @@ impl Controller {
             Some(_) => Band::Land,
         };
         let lifted = range.is_some_and(|r| r > self.cfg.lift_reset_above_mm);
+        if std::mem::take(&mut self.reset_requested) {
+            self.reset_landing(&mut events);
+        }
 
         match band {
             Band::Flight => {

@@ -959,6 +959,18 @@ pub async fn record_landing(
     note: &str,
     stop: &tokio::sync::watch::Receiver<bool>,
 ) -> Result<(LandSummary, RecordSummary), RecordLandError> {
+    record_landing_with(plan, path, note, stop, None).await
+}
+
+/// [`record_landing`] with one more observer of the daemon (`--mavlink`, `--live`) beside the
+/// recorder.
+pub async fn record_landing_with(
+    plan: &LandPlan,
+    path: &Path,
+    note: &str,
+    stop: &tokio::sync::watch::Receiver<bool>,
+    extra: Option<&mut dyn crate::daemon::Observer>,
+) -> Result<(LandSummary, RecordSummary), RecordLandError> {
     let pacing = if plan.options.realtime {
         Pacing::Realtime
     } else {
@@ -972,7 +984,16 @@ pub async fn record_landing(
         pacing,
         RecorderOptions::default(),
     )?;
-    let landed = crate::land::land_with(plan, Some(&mut recorder), stop).await;
+    let landed = match extra {
+        Some(second) => {
+            let mut tee = crate::observe::Tee {
+                first: &mut recorder,
+                second,
+            };
+            crate::land::land_with(plan, Some(&mut tee), stop).await
+        }
+        None => crate::land::land_with(plan, Some(&mut recorder), stop).await,
+    };
     let finished = recorder.finish();
     let summary = landed?;
     Ok((summary, finished?))

@@ -58,7 +58,8 @@ pub mod replay;
 pub mod schema;
 
 pub use daemon_recorder::{
-    land_test_info, record_landing, run_test_info, DaemonRecorder, RecordLandError, Truth,
+    land_test_info, record_landing, record_landing_with, run_test_info, DaemonRecorder,
+    RecordLandError, Truth,
 };
 pub use error::RecordError;
 pub use export::{run_export, run_export_to, ExportArgs};
