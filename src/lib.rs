@@ -16,6 +16,7 @@ pub mod cycle;
 pub mod daemon;
 pub mod health;
 pub mod land;
+pub mod live;
 pub mod mavlink_link;
 pub mod observe;
 pub mod record;

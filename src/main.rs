@@ -89,6 +89,8 @@ struct LandArgs {
     plot: Option<PathBuf>,
     #[command(flatten)]
     mavlink: landing_gear::mavlink_link::MavlinkArgs,
+    #[command(flatten)]
+    live: landing_gear::live::LiveArgs,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -160,15 +162,46 @@ fn land(args: LandArgs) -> ExitCode {
         Ok(m) => m,
         Err(e) => return fail(&e, e.exit_code()),
     };
+    let mavlink_or_live = args.mavlink.mavlink.is_some() || args.live.live.is_some();
+    let mut live = match landing_gear::live::LiveServer::from_args(
+        &args.live,
+        plan.config.kinematics,
+        landing_gear::live::PROTOTYPE_BODY,
+    ) {
+        Ok(l) => l,
+        Err(e) => return fail(&e, e.exit_code()),
+    };
+    if let Some(l) = &live {
+        // Always said: a lab (or a test) needs the port, also when it asked for port 0.
+        let _ = writeln!(
+            std::io::stderr(),
+            "landing-gear: live view at ws://{}",
+            l.addr()
+        );
+    }
     let result: Result<_, LandOrRecord> = rt.block_on(async {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
             landing_gear::signals::wait_for_stop().await;
             let _ = stop_tx.send(true);
         });
-        let extra = mavlink
-            .as_mut()
-            .map(|m| m as &mut dyn landing_gear::daemon::Observer);
+        let mut none = landing_gear::daemon::NoObserver;
+        let mut none2 = landing_gear::daemon::NoObserver;
+        let mut tee = landing_gear::observe::Tee {
+            first: match mavlink.as_mut() {
+                Some(m) => m as &mut dyn landing_gear::daemon::Observer,
+                None => &mut none,
+            },
+            second: match live.as_mut() {
+                Some(l) => l as &mut dyn landing_gear::daemon::Observer,
+                None => &mut none2,
+            },
+        };
+        let extra: Option<&mut dyn landing_gear::daemon::Observer> = if mavlink_or_live {
+            Some(&mut tee)
+        } else {
+            None
+        };
         match &record_path {
             Some(path) => {
                 landing_gear::record::record_landing_with(&plan, path, &note, &stop_rx, extra)
@@ -184,6 +217,9 @@ fn land(args: LandArgs) -> ExitCode {
     // The daemon has stopped: the link's last messages go out before the summary.
     if let Some(m) = mavlink {
         m.finish();
+    }
+    if let Some(l) = live {
+        l.finish();
     }
     if let (Some(out), Some(path), Ok(_)) = (&args.plot, &record_path, &result) {
         let plotted = landing_gear::record::run_plot_to(
@@ -275,6 +311,7 @@ fn main() -> ExitCode {
             note: None,
             plot: None,
             mavlink: Default::default(),
+            live: Default::default(),
         })
     });
     match command {

@@ -31,7 +31,7 @@
 use std::fmt::Write as _;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -249,12 +249,7 @@ impl Counters {
 
 /// Queues without waiting; a full queue drops and counts.
 fn offer(tx: &SyncSender<MavMessage>, counters: &Counters, msg: MavMessage) {
-    match tx.try_send(msg) {
-        Ok(()) => {}
-        Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
-            counters.dropped.fetch_add(1, Ordering::Relaxed);
-        }
-    }
+    crate::observe::offer_or_count(tx, &counters.dropped, msg);
 }
 
 type Conn = mavlink::Connection<MavMessage>;

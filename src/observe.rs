@@ -4,6 +4,8 @@
 //! nests for more. With a [`LandObserver`] first (the recorder), the tee is a `LandObserver`
 //! too: the bus tap, the start-up report and the plant's ground truth go to the first only.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{SyncSender, TrySendError};
 use std::time::Duration;
 
 use crate::bus::BusTap;
@@ -49,5 +51,16 @@ impl<A: LandObserver + ?Sized, B: Observer + ?Sized> LandObserver for Tee<'_, '_
 
     fn on_truth(&mut self, truth: &Truth) {
         self.first.on_truth(truth);
+    }
+}
+
+/// Hands `item` to a sink's bounded queue without waiting: a full (or closed) queue drops it
+/// and counts it in `dropped`. What an observer that feeds a thread does in the cycle.
+pub fn offer_or_count<T>(tx: &SyncSender<T>, dropped: &AtomicU64, item: T) {
+    match tx.try_send(item) {
+        Ok(()) => {}
+        Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
+            dropped.fetch_add(1, Ordering::Relaxed);
+        }
     }
 }

@@ -1,5 +1,6 @@
 //! `landing-gear run`: drive a real prototype (or any pair of ptys) with the daemon.
 
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -46,6 +47,8 @@ pub struct RunArgs {
     pub note: Option<String>,
     #[command(flatten)]
     pub mavlink: crate::mavlink_link::MavlinkArgs,
+    #[command(flatten)]
+    pub live: crate::live::LiveArgs,
 }
 
 /// Errors of `run`.
@@ -69,6 +72,9 @@ pub enum RunError {
     /// `--mavlink` failed to open (exit code 2 for a bad address, 3 for the socket or port).
     #[error(transparent)]
     Mavlink(#[from] crate::mavlink_link::MavlinkError),
+    /// `--live` failed to start (exit code 2 for a bad address, 3 for the server).
+    #[error(transparent)]
+    Live(#[from] crate::live::LiveError),
 }
 
 impl RunError {
@@ -78,6 +84,7 @@ impl RunError {
             Self::Config(_) | Self::Usage(_) => 2,
             Self::Transport(_) | Self::Daemon(_) | Self::Record(_) => 3,
             Self::Mavlink(e) => e.exit_code(),
+            Self::Live(e) => e.exit_code(),
         }
     }
 }
@@ -198,19 +205,36 @@ pub async fn run(args: RunArgs) -> Result<RunOutcome, RunError> {
         None => None,
     };
     let mut mavlink = crate::mavlink_link::MavlinkLink::from_args(&args.mavlink)?;
+    let geometry = cfg.kinematics;
+    let mut live =
+        crate::live::LiveServer::from_args(&args.live, geometry, crate::live::PROTOTYPE_BODY)?;
+    if let Some(l) = &live {
+        // Said at any log level: the lab needs the address.
+        let _ = writeln!(
+            std::io::stderr(),
+            "landing-gear: live view at ws://{}",
+            l.addr()
+        );
+    }
     let driven = drive_session(
         &args,
         cfg,
         pacing,
         health,
         &stop_rx,
-        recorder.as_mut(),
-        mavlink.as_mut(),
+        Sinks {
+            recorder: recorder.as_mut(),
+            mavlink: mavlink.as_mut(),
+            live: live.as_mut(),
+        },
     )
     .await;
     // The daemon has stopped: joining the link's threads slows no cycle.
     if let Some(m) = mavlink {
         let _ = tokio::task::spawn_blocking(move || m.finish()).await;
+    }
+    if let Some(l) = live {
+        let _ = tokio::task::spawn_blocking(move || l.finish()).await;
     }
     // Close the recording cleanly whatever happened (Ctrl-C/SIGTERM end `run` normally).
     if let Some(r) = recorder {
@@ -220,14 +244,20 @@ pub async fn run(args: RunArgs) -> Result<RunOutcome, RunError> {
     driven
 }
 
+/// Where the daemon's cycles and events go besides the log.
+struct Sinks<'a> {
+    recorder: Option<&'a mut crate::record::DaemonRecorder>,
+    mavlink: Option<&'a mut crate::mavlink_link::MavlinkLink>,
+    live: Option<&'a mut crate::live::LiveServer>,
+}
+
 async fn drive_session(
     args: &RunArgs,
     cfg: DaemonConfig,
     pacing: Pacing,
     health: Arc<LinkHealth>,
     stop_rx: &tokio::sync::watch::Receiver<bool>,
-    recorder: Option<&mut crate::record::DaemonRecorder>,
-    mavlink: Option<&mut crate::mavlink_link::MavlinkLink>,
+    sinks: Sinks<'_>,
 ) -> Result<RunOutcome, RunError> {
     match cfg.link.arrangement {
         Arrangement::Split => {
@@ -246,7 +276,7 @@ async fn drive_session(
                 bus: bus_path.display().to_string(),
                 telemetry: tel_path.display().to_string(),
             });
-            drive(&mut d, recorder, mavlink, stop_rx, args.write_eeprom).await
+            drive(&mut d, sinks, stop_rx, args.write_eeprom).await
         }
         Arrangement::Single => {
             let path = cfg.link.single_path.clone().ok_or_else(|| {
@@ -260,15 +290,14 @@ async fn drive_session(
                 bus: name.clone(),
                 telemetry: name,
             });
-            drive(&mut d, recorder, mavlink, stop_rx, args.write_eeprom).await
+            drive(&mut d, sinks, stop_rx, args.write_eeprom).await
         }
     }
 }
 
 async fn drive<B, T>(
     d: &mut Daemon<B, T>,
-    mut recorder: Option<&mut crate::record::DaemonRecorder>,
-    mavlink: Option<&mut crate::mavlink_link::MavlinkLink>,
+    sinks: Sinks<'_>,
     stop: &tokio::sync::watch::Receiver<bool>,
     write_eeprom: bool,
 ) -> Result<RunOutcome, RunError>
@@ -276,6 +305,11 @@ where
     B: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
     T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
 {
+    let Sinks {
+        mut recorder,
+        mavlink,
+        live,
+    } = sinks;
     if let Some(r) = recorder.as_deref_mut() {
         d.bus_mut().set_tap(r.take_bus_tap());
     }
@@ -294,7 +328,16 @@ where
         Some(m) => m,
         None => &mut none2,
     };
-    let mut tee = crate::observe::Tee { first, second };
+    let mut none3 = NoObserver;
+    let third: &mut dyn Observer = match live {
+        Some(l) => l,
+        None => &mut none3,
+    };
+    let mut inner = crate::observe::Tee { first, second };
+    let mut tee = crate::observe::Tee {
+        first: &mut inner,
+        second: third,
+    };
     let observer: &mut dyn Observer = &mut tee;
     tracing::info!("running at {:?} per cycle; Ctrl-C to stop", d.period());
     let reason = d.run(observer, stop, None, None).await?;
