@@ -5,6 +5,7 @@
 //! Reported as time per landing; landings per second = 1 / that. The memory wire is also
 //! reported in CPU time of the one thread that runs it (`cpu`): on a machine shared with other
 //! work, wall time includes the time the scheduler gave to others, CPU time does not.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a bench stops on a broken set-up
 
 use std::time::Duration;
 

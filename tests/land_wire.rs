@@ -8,6 +8,7 @@
 //! demultiplexer's chunking depends on how the kernel delivers bytes, so two pty runs of one seed
 //! differ. The memory wire has neither: it is reproducible run to run.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a test may panic on a broken set-up
 use landing_gear::controller::AttitudeLaw;
 use landing_gear::land::{land, LandOptions, LandSummary, Wire};
 

@@ -11,7 +11,8 @@
 //! with four sub-steps everywhere (0.25 ms, more accurate than RK4 at 1 ms through the undamped
 //! drop) still misses by up to 0.4 s and 0.29 deg there: those landings react to differences
 //! below the reference's own error, so RK4 at 1 ms is no converged reference at that tolerance.
-#![allow(clippy::unwrap_used, clippy::print_stdout)]
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a test may panic on a broken set-up
+#![allow(clippy::print_stdout)]
 
 use std::path::{Path, PathBuf};
 

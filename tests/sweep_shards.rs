@@ -1,6 +1,7 @@
 //! `sweep`: shards merged equal an unsharded run row for row; a rerun skips what is written;
 //! unknown keys and out-of-range values are usage errors (exit code 2).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a test may panic on a broken set-up
 use std::path::{Path, PathBuf};
 
 use landing_gear::sweep::{merge, run_sweep, SweepArgs};

@@ -1,4 +1,5 @@
 //! Shared test helper: one simulated landing through the real ptys, in lockstep.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a test may panic on a broken set-up
 #![allow(dead_code)]
 
 use landing_gear::land::{land, LandOptions, LandSummary};
