@@ -644,7 +644,12 @@ fn table() -> Vec<Case> {
         case("sim", "sim --seed -1", 2, "a seed is a whole number"),
         case("sim", "sim --seed abc", 2, "a seed is a whole number"),
         case("sim", "sim --baud 0", 2, "baud"),
-        case("sim", "sim --baud 3", 2, "cannot be set on a Dynamixel"),
+        case(
+            "sim",
+            "sim --baud 3",
+            2,
+            "not in the AX-18A's Baud Rate table",
+        ),
         case("sim", "sim --baud abc", 2, "not a baud rate"),
         case("sim", "sim --scenario moon", 2, "moon"),
         case(

@@ -350,7 +350,11 @@ const CASES: &[Case] = &[
         "angle limit",
     ),
     // Daemon configuration.
-    case(&["land", "--seed", "-1"], 2, "seeds are whole numbers 0..="),
+    case(
+        &["land", "--seed", "-1"],
+        2,
+        "a seed is a whole number 0..=",
+    ),
     case(&["land", "--seed", "1.5"], 2, "not a seed"),
     case(
         &["land", "--config", "{dir}/missing.toml"],

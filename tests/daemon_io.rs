@@ -165,6 +165,12 @@ fn writes_goal(r: &Rec, id: u8) -> bool {
     }
 }
 
+/// An answered WRITE of Torque Enable = 1 to servo `id`.
+fn torque_on(r: &Rec, id: u8) -> bool {
+    matches!(r, Rec::Write { id: wid, address, data, answered: true }
+        if *wid == id && *address == reg::TORQUE_ENABLE.address && data == &[1])
+}
+
 fn is_present_read(r: &Rec, id: u8, answered: bool) -> bool {
     matches!(r, Rec::Read { id: rid, address, reply, .. }
         if *rid == id && *address == reg::PRESENT_POSITION.address && reply.is_some() == answered)
@@ -274,16 +280,10 @@ async fn startup_reads_every_present_position_before_any_goal_and_torque_on() {
     let done = rig.finish().await;
     let log = &done.log;
 
-    let torque_on = |r: &Rec, id: u8| {
-        matches!(r, Rec::Write { id: wid, address, data, answered: true }
-            if *wid == id && *address == reg::TORQUE_ENABLE.address && data == &[1])
-    };
     let first_torque_on = log
         .iter()
         .position(|r| config.servos.ids.iter().any(|&id| torque_on(r, id)))
         .expect("torque was switched on");
-    let syncs = goal_syncs(log, &config);
-    let (first_goal_sync, first_goals) = syncs[0];
     for (i, &id) in config.servos.ids.iter().enumerate() {
         let read = log
             .iter()
@@ -301,13 +301,18 @@ async fn startup_reads_every_present_position_before_any_goal_and_torque_on() {
             read < goal,
             "servo {id}: no Goal Position (log {goal}) before its Present Position was read (log {read})"
         );
-        assert_eq!(
-            goal, first_goal_sync,
-            "servo {id}: the first goal is the start-up SYNC_WRITE"
+        // The first goal is an answered WRITE of its start-up position, read back.
+        assert!(
+            matches!(&log[goal], Rec::Write { address, data, .. }
+                if *address == reg::GOAL_POSITION.address && data[..] == starts[i].to_le_bytes()),
+            "servo {id}: goal := present before torque-on by a WRITE: {:?}",
+            log[goal]
         );
-        assert_eq!(
-            first_goals[i], starts[i],
-            "servo {id}: goal := present before torque-on"
+        assert!(
+            log[goal..first_torque_on].iter().any(|r| matches!(r,
+                Rec::Read { id: rid, address, reply: Some(_), .. }
+                    if *rid == id && *address == reg::GOAL_POSITION.address)),
+            "servo {id}: the start-up goal is read back before torque-on"
         );
         assert_eq!(done.applied[&id][0], starts[i], "servo {id} applied goal");
         let on: Vec<usize> = log
@@ -318,21 +323,28 @@ async fn startup_reads_every_present_position_before_any_goal_and_torque_on() {
             .collect();
         assert_eq!(on.len(), 1, "servo {id}: torque switched on once");
         assert!(
-            on[0] > first_goal_sync,
-            "servo {id}: torque-on (log {}) after goal := present (log {first_goal_sync})",
+            on[0] > goal,
+            "servo {id}: torque-on (log {}) after goal := present (log {goal})",
             on[0]
         );
     }
     // Moving Speed (positioning) to all eight before torque-on too.
-    let speed = log
-        .iter()
-        .position(|r| matches!(r, Rec::Sync { address, blocks }
-            if *address == reg::MOVING_SPEED.address && blocks.len() == SERVO_COUNT
-                && blocks.iter().all(|(_, d)| d == &config.controller.speed_positioning.to_le_bytes())))
-        .expect("positioning speed written");
-    assert!(speed < first_torque_on);
+    for &id in &config.servos.ids {
+        let speed = log
+            .iter()
+            .position(|r| {
+                matches!(r, Rec::Write { id: wid, address, data, .. }
+                if *wid == id && *address == reg::MOVING_SPEED.address
+                    && data[..] == config.controller.speed_positioning.to_le_bytes())
+            })
+            .unwrap_or_else(|| panic!("servo {id}: positioning speed written"));
+        assert!(
+            speed < first_torque_on,
+            "servo {id}: speed before torque-on"
+        );
+    }
     // The run wrote one set of goals per cycle, and the way out one more.
-    let groups = goal_syncs_by_cycle(log, &config, first_goal_sync);
+    let groups = goal_syncs_by_cycle(log, &config, first_torque_on);
     assert_eq!(groups.len(), 5);
     assert_one_goal_set_per_cycle(&groups);
     let last_cycle = log
@@ -340,7 +352,10 @@ async fn startup_reads_every_present_position_before_any_goal_and_torque_on() {
         .rposition(|r| matches!(r, Rec::Cycle(_)))
         .unwrap();
     assert_eq!(
-        syncs.iter().filter(|(k, _)| *k > last_cycle).count(),
+        goal_syncs(log, &config)
+            .iter()
+            .filter(|(k, _)| *k > last_cycle)
+            .count(),
         1,
         "one hold on the way out"
     );
@@ -482,8 +497,9 @@ async fn servo_silent_after_n_requests_is_held_to_the_end_lockstep() {
     let config = sim_config();
     let mut scripts = servos(&config, mid_positions(&config));
     let silent_id = scripts[5].id;
-    // Start-up costs it 7 requests (identify, 4 EEPROM reads, position, torque); then 8 cycles.
-    scripts[5].silent_after_requests = Some(7 + 8);
+    // Start-up costs it 12 requests (identify, 4 EEPROM reads, position, goal and Moving Speed
+    // each written and read back, torque, position again after torque-on); then 8 cycles.
+    scripts[5].silent_after_requests = Some(12 + 8);
     let board = BoardScript::new(&config, Pacing::Lockstep, touching());
     let mut rig = rig(config.clone(), Pacing::Lockstep, scripts, board, None);
     rig.start().await;
@@ -511,7 +527,7 @@ async fn servo_silent_after_n_requests_is_held_to_the_end_lockstep() {
         .iter()
         .filter(|r| is_present_read(r, silent_id, true))
         .count();
-    assert_eq!(answered_in_run, 1 + 8, "start-up read and 8 cycles");
+    assert_eq!(answered_in_run, 2 + 8, "two start-up reads and 8 cycles");
     assert_eq!(
         missed_cycles(log, silent_id, fault),
         usize::from(config.cycle.missed_reads)
@@ -571,12 +587,16 @@ async fn overload_alarm_holds_every_leg_and_control_resumes_when_it_clears() {
     };
     let first_alarm = log.iter().position(alarmed).unwrap();
     assert!(first_alarm < fault);
-    assert!(
+    // One alarmed answer may be a damaged reply: the fault comes with the next one, a cycle on.
+    assert_eq!(
         log[first_alarm + 1..fault]
             .iter()
-            .all(|r| !matches!(r, Rec::Cycle(_))),
-        "faulted in the cycle of the first alarmed reply"
+            .filter(|r| matches!(r, Rec::Cycle(_)))
+            .count(),
+        1,
+        "faulted in the cycle after the first alarmed reply"
     );
+    assert!(log[first_alarm + 1..fault].iter().any(alarmed));
     let back = find_from(log, fault, |r| {
         is_event(r, |e| *e == DaemonEvent::ServoBack { id: alarm_id })
     })
@@ -895,8 +915,11 @@ async fn realtime_overrun_skips_ticks_and_never_bursts_to_catch_up() {
     );
     // Still one set of goals per cycle run, the same number of copies each time (never a write
     // for a skipped tick).
-    let first_goal_sync = goal_syncs(log, &config)[0].0;
-    let groups = goal_syncs_by_cycle(log, &config, first_goal_sync);
+    let torque_on_at = log
+        .iter()
+        .position(|r| config.servos.ids.iter().any(|&id| torque_on(r, id)))
+        .expect("torque was switched on");
+    let groups = goal_syncs_by_cycle(log, &config, torque_on_at);
     assert_eq!(groups.len(), recs.len());
     assert_one_goal_set_per_cycle(&groups);
 }

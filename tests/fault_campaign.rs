@@ -6,7 +6,7 @@
 //! simulated servos); no landing that locks with a servo faulted or with body contact; every
 //! injected fault reported; on the 1 %-corrupt / 0.1 %-drop wire at least 99 % of start-ups
 //! succeed and at least [`NOISE_GATE_PERCENT`] of landings lock with a true peak attitude of at
-//! most 6 deg (the target is 95 %, not reached yet). On that wire a corrupted packet can pass the
+//! most 6 deg (the target is 95 %: met in some runs, not all). On that wire a corrupted packet can pass the
 //! 8-bit checksum, so goals outside the limits seen there are printed, not failed: they are
 //! values the daemon never sent (e.g. 6093 ticks, which the servo refuses).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
@@ -79,10 +79,11 @@ const CONTROLLERS: [(&str, AttitudeLaw); 2] = [("pd", AttitudeLaw::Pd), ("smc", 
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=6;
 
 /// Share of noisy-wire landings that must lock with a true peak of at most 6 deg. The issue's
-/// target is 95 %; today two runs of the same build gave 28 and 29 of 36 (78-81 %): on a
-/// corrupting wire whether a late byte is waited for or dropped depends on the host's speed
-/// (the lockstep waits are bounded in wall time), so the gate leaves a margin of a few landings.
-const NOISE_GATE_PERCENT: u32 = 70;
+/// target is 95 % (35 of 36); runs of one build on a loaded 2-core machine gave 34 and 35 of 36.
+/// Over ptys a lockstep wait is still bounded in wall time, so a starved simulator thread can
+/// turn a late byte into a lost one and the outcome varies by a landing or two; the gate leaves
+/// that margin.
+const NOISE_GATE_PERCENT: u32 = 88;
 
 /// One landing's outcome.
 struct Row {
@@ -264,7 +265,7 @@ fn fault_campaign() {
                     "noise: {startups}/{n} start-ups succeeded (< 99 %)"
                 ));
             }
-            // The target is 95 % (not yet reached: 28-29 of 36, see the README);
+            // The target is 95 % (34-35 of 36 measured, see the README);
             // the gate keeps what has been reached from regressing.
             println!(
                 "noise: {locked_good}/{n} locked with a true peak <= 6 deg (target 95 %, gate {NOISE_GATE_PERCENT} %)"

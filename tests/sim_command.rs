@@ -178,10 +178,10 @@ fn bad_fault_values_in_a_scenario_name_file_line_and_field() {
 
 #[test]
 fn usage_errors_exit_2() {
+    // (A time scale out of bounds is refused by the argument parser: tests/bad_input.rs.)
     for a in [
         &["--faults", "drop=2"][..],
         &["--scenario", "no-such-scenario"],
-        &["--time-scale", "0"],
         &["--arrangement", "split", "--single-link", "/tmp/x"],
     ] {
         let err = run_sim_with(&args(a), &mut Vec::new(), &AtomicBool::new(true)).unwrap_err();

@@ -131,11 +131,12 @@ fn realtime_clock_advances_by_itself_and_ignores_heartbeats() {
 
 #[test]
 fn time_scale_runs_simulated_time_faster_than_the_wall() {
-    // 2 s of simulated time at 1000x: far less than 2 s of wall time (one-sided bound).
+    // 10 s of simulated time at 100x (the largest scale): far less than 10 s of wall time
+    // (one-sided bound).
     let config = ServeConfig {
         pacing: Pacing::Realtime,
-        time_scale: 1000.0,
-        end_us: Some(2_000_000),
+        time_scale: landing_gear_hil::serve::MAX_TIME_SCALE,
+        end_us: Some(10_000_000),
         ..ServeConfig::default()
     };
     let t0 = Instant::now();
@@ -146,7 +147,7 @@ fn time_scale_runs_simulated_time_faster_than_the_wall() {
         "{:?}",
         t0.elapsed()
     );
-    assert!(sim.now_us() >= 2_000_000);
+    assert!(sim.now_us() >= 10_000_000);
 }
 
 #[test]
