@@ -17,25 +17,22 @@
 use std::path::{Path, PathBuf};
 
 use landing_gear::controller::AttitudeLaw;
-use landing_gear::land::{land, LandOptions, LandSummary};
+use landing_gear::land::{LandOptions, LandSummary};
+
+#[path = "land_support/mod.rs"]
+mod land_support;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 fn land_once(scenario: &str, law: AttitudeLaw) -> LandSummary {
-    let opts = LandOptions {
-        scenario: scenario.to_owned(),
-        controller: Some(law),
-        ..LandOptions::default()
-    };
-    let plan = opts.plan().expect("plan");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    rt.block_on(land(&plan, None, &stop_rx))
-        .expect("landing ran")
+    land_support::land_with(
+        LandOptions {
+            scenario: scenario.to_owned(),
+            controller: Some(law),
+            ..LandOptions::default()
+        },
+        None,
+    )
 }
 
 /// A copy of the built-in scenario `name` whose plant is the thesis set with the leapfrog
