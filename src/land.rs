@@ -109,6 +109,20 @@ pub enum Wire {
     Memory,
 }
 
+/// The runtime a landing over [`Wire::Memory`] runs on: one thread for the daemon and the
+/// simulator's task. In lockstep its clock is paused and advances only when both wait, so every
+/// timeout (a lost frame, a reply that never comes) is decided in virtual time: the outcome is
+/// the same on an idle machine and a loaded one, and a lost frame costs no wall time. In real
+/// time the clock is the system's.
+pub fn memory_runtime(realtime: bool) -> std::io::Result<tokio::runtime::Runtime> {
+    let mut builder = tokio::runtime::Builder::new_current_thread();
+    builder.enable_all();
+    if !realtime {
+        builder.start_paused(true);
+    }
+    builder.build()
+}
+
 impl Default for LandOptions {
     fn default() -> Self {
         Self {

@@ -189,9 +189,7 @@ fn land(args: LandArgs) -> ExitCode {
     // hand-off is a task switch, not a wake-up of another thread.
     let rt = match plan.options.wire {
         Wire::Ptys => runtime(),
-        Wire::Memory => tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build(),
+        Wire::Memory => landing_gear::land::memory_runtime(plan.options.realtime),
     };
     let rt = match rt {
         Ok(rt) => rt,

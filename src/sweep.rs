@@ -596,9 +596,7 @@ fn land_here(plan: &LandPlan) -> Result<LandSummary, crate::land::LandError> {
     RUNTIME.with(|cell| {
         let mut slot = cell.borrow_mut();
         if slot.is_none() {
-            let rt = tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
+            let rt = crate::land::memory_runtime(false)
                 .map_err(|e| crate::land::LandError::Sim(format!("runtime: {e}")))?;
             *slot = Some(rt);
         }

@@ -17,7 +17,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use landing_gear::controller::AttitudeLaw;
-use landing_gear::land::{LandOptions, LandSummary};
+use landing_gear::land::{LandOptions, LandSummary, Wire};
 
 /// A fault class: its name, the `--faults` spec, whether the bus echo canceller is on.
 struct Class {
@@ -120,21 +120,41 @@ fn reported(class: &Class, s: &LandSummary) -> bool {
     }
 }
 
-fn land_one(class: &Class, scenario: &str, law: AttitudeLaw, seed: u64) -> (LandSummary, u64) {
+/// The wire of a campaign run: `LG_CAMPAIGN_WIRE=memory` (the default) or `ptys`.
+fn campaign_wire() -> Wire {
+    match std::env::var("LG_CAMPAIGN_WIRE").as_deref() {
+        Ok("ptys") => Wire::Ptys,
+        Ok("memory") | Err(_) => Wire::Memory,
+        Ok(other) => panic!("LG_CAMPAIGN_WIRE={other}: memory or ptys"),
+    }
+}
+
+fn land_one(
+    class: &Class,
+    scenario: &str,
+    law: AttitudeLaw,
+    seed: u64,
+    wire: Wire,
+) -> (LandSummary, u64) {
     let opts = LandOptions {
         scenario: scenario.to_owned(),
         controller: Some(law),
         seed: Some(seed),
         faults: Some(class.spec.to_owned()),
+        wire,
         ..LandOptions::default()
     };
     let mut plan = opts.plan().unwrap();
     plan.config.bus.echo_cancel = class.echo_cancel;
     let limits = plan.config.servos.joint_limits().unwrap();
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
+    let rt = match wire {
+        // Virtual time: every timeout is decided by the paused clock, not by the machine's load.
+        Wire::Memory => landing_gear::land::memory_runtime(false).unwrap(),
+        Wire::Ptys => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap(),
+    };
     let (_tx, rx) = tokio::sync::watch::channel(false);
     let summary = rt
         .block_on(landing_gear::land::land(&plan, None, &rx))
@@ -155,6 +175,7 @@ fn land_one(class: &Class, scenario: &str, law: AttitudeLaw, seed: u64) -> (Land
 fn fault_campaign() {
     // LG_CAMPAIGN_CLASS=name runs one class (for development; CI runs them all).
     let only = std::env::var("LG_CAMPAIGN_CLASS").ok();
+    let wire = campaign_wire();
     let mut jobs = Vec::new();
     for (c, class) in CLASSES.iter().enumerate() {
         if only.as_deref().is_some_and(|o| o != class.name) {
@@ -181,7 +202,7 @@ fn fault_campaign() {
                 };
                 let class = &CLASSES[c];
                 let label = format!("{} {scenario} {name} seed {seed}", class.name);
-                let outcome = std::panic::catch_unwind(|| land_one(class, scenario, law, seed));
+                let outcome = std::panic::catch_unwind(|| land_one(class, scenario, law, seed, wire));
                 let row = match outcome {
                     Ok((summary, goals_outside)) => Row {
                         class: c,
@@ -270,6 +291,16 @@ fn fault_campaign() {
             println!(
                 "noise: {locked_good}/{n} locked with a true peak <= 6 deg (target 95 %, gate {NOISE_GATE_PERCENT} %)"
             );
+            for r in &mine {
+                if let Some(s) = &r.summary {
+                    if !(s.locked && s.true_peak_roll_deg.max(s.true_peak_pitch_deg) <= 6.0) {
+                        println!(
+                            "  noise miss: {}: {} (true peak roll {:.1}, pitch {:.1} deg)",
+                            r.label, s.verdict, s.true_peak_roll_deg, s.true_peak_pitch_deg
+                        );
+                    }
+                }
+            }
             if (locked_good as f64) < f64::from(NOISE_GATE_PERCENT) / 100.0 * n as f64 {
                 failures.push(format!(
                     "noise: {locked_good}/{n} locked with a true peak <= 6 deg (< {NOISE_GATE_PERCENT} %)"
@@ -279,7 +310,7 @@ fn fault_campaign() {
     }
     println!();
     println!(
-        "{} landings in {:.0} s on {workers} threads",
+        "{} landings over {wire:?} in {:.0} s on {workers} threads",
         rows.len(),
         elapsed.as_secs_f64()
     );

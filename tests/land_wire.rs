@@ -6,7 +6,8 @@
 //! in wall time, so on a loaded machine a pty landing may count a telemetry timeout and take a
 //! different frame (such a pty run is repeated, up to three times); and over the single link the
 //! demultiplexer's chunking depends on how the kernel delivers bytes, so two pty runs of one seed
-//! differ. The memory wire has neither: it is reproducible run to run.
+//! differ. The memory wire has neither: its lockstep runs on a paused clock (virtual time), so it
+//! is reproducible run to run, on a faulty wire too and however loaded the machine is.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a test may panic on a broken set-up
 use landing_gear::controller::AttitudeLaw;
@@ -19,12 +20,24 @@ fn landing(
     single_link: bool,
     wire: Wire,
 ) -> LandSummary {
+    faulty_landing(scenario, law, seed, single_link, wire, None)
+}
+
+fn faulty_landing(
+    scenario: &str,
+    law: AttitudeLaw,
+    seed: u64,
+    single_link: bool,
+    wire: Wire,
+    faults: Option<&str>,
+) -> LandSummary {
     let plan = LandOptions {
         scenario: scenario.to_owned(),
         controller: Some(law),
         seed: Some(seed),
         single_link,
         wire,
+        faults: faults.map(str::to_owned),
         ..LandOptions::default()
     }
     .plan()
@@ -35,9 +48,7 @@ fn landing(
             .worker_threads(2)
             .enable_all()
             .build(),
-        Wire::Memory => tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build(),
+        Wire::Memory => landing_gear::land::memory_runtime(false),
     }
     .expect("runtime");
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -92,4 +103,71 @@ fn single_link_over_memory_is_reproducible_and_lands_as_over_ptys() {
     assert_eq!(a.touchdown_s, ptys.touchdown_s);
     assert_eq!(a.lock_s, ptys.lock_s);
     assert_eq!(a.cycles, ptys.cycles);
+}
+
+/// Threads that keep every core busy until dropped: a loaded machine.
+struct Hogs {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Hogs {
+    fn start(n: usize) -> Self {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let threads = (0..n)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    let mut x = 1u64;
+                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+                        std::hint::black_box(x);
+                    }
+                })
+            })
+            .collect();
+        Self { stop, threads }
+    }
+}
+
+impl Drop for Hogs {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Lockstep is virtual time: a lost frame or reply is judged by the paused clock, never by how
+/// long the machine took, so a faulty landing repeats exactly, with the machine idle or loaded.
+#[test]
+fn faulty_lockstep_over_memory_is_decided_by_virtual_time_alone() {
+    for faults in ["corrupt=0.01,drop=0.001", "telemetry_loss=0.1"] {
+        let run = || {
+            faulty_landing(
+                "slope20",
+                AttitudeLaw::Pd,
+                4,
+                false,
+                Wire::Memory,
+                Some(faults),
+            )
+        };
+        let quiet = run();
+        // The faults did happen and were judged: frames were lost or damaged.
+        let t = &quiet.health.telemetry;
+        assert!(
+            t.timeouts + t.crc_failures + t.lost_frames > 0,
+            "{faults}: nothing injected\n{}",
+            quiet.to_text()
+        );
+        let again = run();
+        assert_eq!(quiet, again, "{faults}\n{}\n{}", quiet.to_text(), again.to_text());
+        let loaded = {
+            let _hogs = Hogs::start(4);
+            run()
+        };
+        assert_eq!(quiet, loaded, "{faults}\n{}\n{}", quiet.to_text(), loaded.to_text());
+    }
 }
