@@ -1,14 +1,20 @@
 //! The fault campaign: lockstep landings over flat, slope20 and steps12 x pd and smc x every
-//! fault class of `sim --help`, through the real wire (ptys), with a table of what happened.
+//! fault class of `sim --help`, through the daemon's whole code path, with a table of what
+//! happened.
 //!
-//! Run it with `cargo test --release --test fault_campaign -- --ignored --nocapture` (CI does).
+//! Run it with `cargo test --release --test fault_campaign -- --ignored --nocapture` (CI does,
+//! on both wires). `LG_CAMPAIGN_WIRE` picks the wire: `memory` (the default) runs each landing
+//! on one thread in virtual time (tokio's paused clock), so a run is reproducible on any machine
+//! and however loaded it is; `ptys` runs it through kernel ptys and the serial transports, where
+//! a lockstep wait is bounded in wall time (a real port gives no other choice).
+//!
 //! It asserts: no panics; no goal outside the configured limits on the wire (seen by the
 //! simulated servos); no landing that locks with a servo faulted or with body contact; every
 //! injected fault reported; on the 1 %-corrupt / 0.1 %-drop wire at least 99 % of start-ups
-//! succeed and at least [`NOISE_GATE_PERCENT`] of landings lock with a true peak attitude of at
-//! most 6 deg (the target is 95 %: met in some runs, not all). On that wire a corrupted packet can pass the
-//! 8-bit checksum, so goals outside the limits seen there are printed, not failed: they are
-//! values the daemon never sent (e.g. 6093 ticks, which the servo refuses).
+//! succeed and at least 95 % of landings lock with a true peak attitude of at most 6 deg (over
+//! ptys [`PTY_NOISE_GATE_PERCENT`]). On that wire a corrupted packet can pass the 8-bit
+//! checksum, so goals outside the limits seen there are printed, not failed: they are values
+//! the daemon never sent (e.g. 6093 ticks, which the servo refuses).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use std::collections::BTreeMap;
@@ -78,12 +84,14 @@ const SCENARIOS: [&str; 3] = ["flat", "slope20", "steps12"];
 const CONTROLLERS: [(&str, AttitudeLaw); 2] = [("pd", AttitudeLaw::Pd), ("smc", AttitudeLaw::Smc)];
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=6;
 
-/// Share of noisy-wire landings that must lock with a true peak of at most 6 deg. The issue's
-/// target is 95 % (35 of 36); runs of one build on a loaded 2-core machine gave 34 and 35 of 36.
-/// Over ptys a lockstep wait is still bounded in wall time, so a starved simulator thread can
-/// turn a late byte into a lost one and the outcome varies by a landing or two; the gate leaves
-/// that margin.
-const NOISE_GATE_PERCENT: u32 = 88;
+/// Share of noisy-wire landings that must lock with a true peak of at most 6 deg: the issue's
+/// target, 95 % (35 of 36). Over memory a run is a function of its seeds, so this is exact.
+const NOISE_GATE_PERCENT: u32 = 95;
+
+/// The same share over ptys. There a lockstep wait is bounded in wall time, so a simulator
+/// thread starved on a loaded machine can turn a late byte into a lost one, and the outcome
+/// varies by a landing or two (34-36 of 36 measured); the gate leaves that margin.
+const PTY_NOISE_GATE_PERCENT: u32 = 88;
 
 /// One landing's outcome.
 struct Row {
@@ -202,7 +210,8 @@ fn fault_campaign() {
                 };
                 let class = &CLASSES[c];
                 let label = format!("{} {scenario} {name} seed {seed}", class.name);
-                let outcome = std::panic::catch_unwind(|| land_one(class, scenario, law, seed, wire));
+                let outcome =
+                    std::panic::catch_unwind(|| land_one(class, scenario, law, seed, wire));
                 let row = match outcome {
                     Ok((summary, goals_outside)) => Row {
                         class: c,
@@ -286,10 +295,12 @@ fn fault_campaign() {
                     "noise: {startups}/{n} start-ups succeeded (< 99 %)"
                 ));
             }
-            // The target is 95 % (34-35 of 36 measured, see the README);
-            // the gate keeps what has been reached from regressing.
+            let gate = match wire {
+                Wire::Memory => NOISE_GATE_PERCENT,
+                Wire::Ptys => PTY_NOISE_GATE_PERCENT,
+            };
             println!(
-                "noise: {locked_good}/{n} locked with a true peak <= 6 deg (target 95 %, gate {NOISE_GATE_PERCENT} %)"
+                "noise: {locked_good}/{n} locked with a true peak <= 6 deg (target 95 %, gate {gate} % over {wire:?})"
             );
             for r in &mine {
                 if let Some(s) = &r.summary {
@@ -301,9 +312,9 @@ fn fault_campaign() {
                     }
                 }
             }
-            if (locked_good as f64) < f64::from(NOISE_GATE_PERCENT) / 100.0 * n as f64 {
+            if (locked_good as f64) < f64::from(gate) / 100.0 * n as f64 {
                 failures.push(format!(
-                    "noise: {locked_good}/{n} locked with a true peak <= 6 deg (< {NOISE_GATE_PERCENT} %)"
+                    "noise: {locked_good}/{n} locked with a true peak <= 6 deg (< {gate} %)"
                 ));
             }
         }

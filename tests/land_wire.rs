@@ -163,11 +163,23 @@ fn faulty_lockstep_over_memory_is_decided_by_virtual_time_alone() {
             quiet.to_text()
         );
         let again = run();
-        assert_eq!(quiet, again, "{faults}\n{}\n{}", quiet.to_text(), again.to_text());
+        assert_eq!(
+            quiet,
+            again,
+            "{faults}\n{}\n{}",
+            quiet.to_text(),
+            again.to_text()
+        );
         let loaded = {
             let _hogs = Hogs::start(4);
             run()
         };
-        assert_eq!(quiet, loaded, "{faults}\n{}\n{}", quiet.to_text(), loaded.to_text());
+        assert_eq!(
+            quiet,
+            loaded,
+            "{faults}\n{}\n{}",
+            quiet.to_text(),
+            loaded.to_text()
+        );
     }
 }

@@ -6,10 +6,10 @@ use std::time::Duration;
 // The runtime's clock where there is one: a task on a paused (virtual-time) runtime then sees
 // the same time as the host it serves, so a lockstep run over memory is decided by virtual time
 // alone. On the pty thread (no runtime) this is the system's monotonic clock.
-#[cfg(feature = "tokio")]
-use tokio::time::Instant;
 #[cfg(not(feature = "tokio"))]
 use std::time::Instant;
+#[cfg(feature = "tokio")]
+use tokio::time::Instant;
 
 use crate::faults::{
     BoardFaultAction, BoardFaultSchedule, FaultConfig, FaultyLink, PortLink, PortLoss,
