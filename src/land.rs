@@ -208,6 +208,9 @@ pub struct LandSummary {
     pub wire_goals: [(u64, u16, u16); 8],
     /// Of those writes, how many each servo refused (outside its EEPROM angle limits).
     pub wire_goals_refused: [u64; 8],
+    /// `--live`: records published to and dropped before the live server (absent without it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live: Option<crate::live::LiveStats>,
     /// One line: what happened (locked; not locked and why).
     pub verdict: String,
     /// The exit code `land` returns for this landing (0 locked, 1 not locked, 3 a servo or a
@@ -315,6 +318,13 @@ impl LandSummary {
         );
         for f in &self.faults {
             let _ = writeln!(s, "    {:7.2} s  {}", f.t_s, f.text);
+        }
+        if let Some(l) = &self.live {
+            let _ = writeln!(
+                s,
+                "  live view      {} records published, {} dropped (publisher queue full)",
+                l.published, l.dropped
+            );
         }
         let _ = writeln!(
             s,
@@ -925,4 +935,45 @@ where
             faulted: core.faulted_servos(),
         },
     ))
+}
+
+/// The scenario's terrain as the live view draws it (scene primitives in the plant's world).
+pub fn terrain_view(scenario: &Scenario) -> crate::live::TerrainView {
+    use crate::live::{StepPatch, TerrainView};
+    use landing_gear_hil::scenario::TerrainKind;
+    let t = &scenario.terrain;
+    match t.kind {
+        TerrainKind::Flat => TerrainView::Flat { height: t.height },
+        TerrainKind::Slope => TerrainView::Slope {
+            angle_rad: t.angle_deg.unwrap_or(0.0).to_radians(),
+            azimuth_rad: t.azimuth_deg.unwrap_or(0.0).to_radians(),
+            height: t.height,
+        },
+        TerrainKind::MultiLevel => TerrainView::Steps {
+            base: t.height,
+            patches: t
+                .patches
+                .iter()
+                .map(|p| StepPatch {
+                    x: [p.x_min, p.x_max],
+                    y: [p.y_min, p.y_max],
+                    height: p.height,
+                })
+                .collect(),
+        },
+    }
+}
+
+/// What `land --live` draws: the daemon's leg geometry, the prototype's body, and the
+/// scenario's terrain under the scenario's start x/y (the encoders say nothing about drift).
+pub fn live_setup(
+    scenario: &Scenario,
+    geometry: crate::controller::kinematics::LegGeometry,
+) -> crate::live::SceneSetup {
+    crate::live::SceneSetup {
+        geometry,
+        body: crate::live::PROTOTYPE_BODY,
+        terrain: Some(terrain_view(scenario)),
+        origin_xy: [scenario.initial.x, scenario.initial.y],
+    }
 }

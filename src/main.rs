@@ -216,8 +216,8 @@ fn land(args: LandArgs) -> ExitCode {
     let mavlink_or_live = args.mavlink.mavlink.is_some() || args.live.live.is_some();
     let mut live = match landing_gear::live::LiveServer::from_args(
         &args.live,
-        plan.config.kinematics,
-        landing_gear::live::PROTOTYPE_BODY,
+        landing_gear::live::Feed::Daemon,
+        landing_gear::land::live_setup(&plan.scenario, plan.config.kinematics),
     ) {
         Ok(l) => l,
         Err(e) => return fail(&e, e.exit_code()),
@@ -269,9 +269,11 @@ fn land(args: LandArgs) -> ExitCode {
     if let Some(m) = mavlink {
         m.finish();
     }
-    if let Some(l) = live {
-        l.finish();
-    }
+    let live_stats = live.map(landing_gear::live::LiveServer::finish);
+    let result = result.map(|mut summary| {
+        summary.live = live_stats;
+        summary
+    });
     if let (Some(out), Some(path), Ok(_)) = (&args.plot, &record_path, &result) {
         let plotted = landing_gear::record::run_plot_to(
             &landing_gear::record::PlotArgs {

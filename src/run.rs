@@ -206,8 +206,12 @@ pub async fn run(args: RunArgs) -> Result<RunOutcome, RunError> {
     };
     let mut mavlink = crate::mavlink_link::MavlinkLink::from_args(&args.mavlink)?;
     let geometry = cfg.kinematics;
-    let mut live =
-        crate::live::LiveServer::from_args(&args.live, geometry, crate::live::PROTOTYPE_BODY)?;
+    // On hardware the terrain is not known: the scene draws no ground.
+    let mut live = crate::live::LiveServer::from_args(
+        &args.live,
+        crate::live::Feed::Daemon,
+        crate::live::SceneSetup::hardware(geometry),
+    )?;
     if let Some(l) = &live {
         // Said at any log level: the lab needs the address.
         let _ = writeln!(

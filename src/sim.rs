@@ -14,7 +14,9 @@
 //! ```
 //!
 //! The single-link arrangement prints `single: PATH` (and `single-link: LINK`) instead of the
-//! `bus`/`telemetry` lines.
+//! `bus`/`telemetry` lines. With `--live [ADDR]` it serves its ground truth to Foxglove
+//! (`src/live/`), prints `live: ws://HOST:PORT` before `ready`, and `live-published: N` and
+//! `live-dropped: N` before `end:`.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -90,6 +92,8 @@ pub struct SimArgs {
     #[arg(long, value_name = "SECONDS", allow_hyphen_values = true,
           value_parser = crate::bounds::parse_duration_s)]
     pub duration: Option<f64>,
+    #[command(flatten)]
+    pub live: crate::live::LiveArgs,
 }
 
 /// Errors of the `sim` command.
@@ -119,6 +123,9 @@ pub enum SimError {
     /// The simulator did not stop within its grace period after being told to.
     #[error("the simulator did not stop within {0:?}")]
     Timeout(Duration),
+    /// `--live` failed (a bad address, or the server could not start).
+    #[error(transparent)]
+    Live(#[from] crate::live::LiveError),
 }
 
 impl SimError {
@@ -133,6 +140,7 @@ impl SimError {
             | SimError::Output(_) => ExitCode::from(2),
             SimError::Serve(ServeError::Config(_)) => ExitCode::from(2),
             SimError::Serve(_) | SimError::Signal(_) | SimError::Timeout(_) => ExitCode::from(3),
+            SimError::Live(e) => ExitCode::from(e.exit_code()),
         }
     }
 }
@@ -238,7 +246,16 @@ pub fn run_sim_with(
     stop: &AtomicBool,
 ) -> Result<ExitCode, SimError> {
     let plan = args.plan()?;
+    // A bad --live address is a usage error before any pty is made.
+    if let Some(address) = &args.live.live {
+        crate::live::parse_addr(address, args.live.live_allow_remote)?;
+    }
     let board = VirtualBoard::new(&plan.scenario, plan.arrangement, plan.seed)?;
+    let live = crate::live::LiveServer::from_args(
+        &args.live,
+        crate::live::Feed::Truth,
+        live_setup(&plan.scenario)?,
+    )?;
     let mut sim = serve::start_pty(board, &plan.serve, &plan.links)?;
 
     let clock = plan.serve.pacing.as_str();
@@ -262,14 +279,23 @@ pub fn run_sim_with(
         port("bus", &ports.bus)?;
         port("telemetry", &ports.telemetry)?;
         port("single", &ports.single)?;
+        if let Some(l) = &live {
+            writeln!(out, "live: ws://{}", l.addr())?;
+        }
         writeln!(out, "ready")?;
         out.flush()
     };
     print(out).map_err(SimError::Output)?;
     tracing::info!(scenario = %plan.scenario.name, seed = plan.seed, ?ports, "simulator ready");
 
+    let mut slip = SlipSpeed::default();
     while !stop.load(Ordering::Relaxed) && !sim.is_finished() {
         std::thread::sleep(SUPERVISE_PERIOD);
+        if let Some(l) = &live {
+            // One ground-truth sample per supervision pass (50 Hz of wall time): a copy taken
+            // between two passes of the serving loop, handed to the publisher without waiting.
+            l.offer_truth(slip.frame(&sim.truth()));
+        }
     }
     sim.stop();
     let grace = Duration::from_secs(5);
@@ -281,8 +307,76 @@ pub fn run_sim_with(
         SimExit::ScenarioEnded => "scenario-ended",
         SimExit::Stopped => "interrupted",
     };
+    if let Some(l) = live {
+        let stats = l.finish();
+        writeln!(out, "live-published: {}", stats.published)
+            .and_then(|()| writeln!(out, "live-dropped: {}", stats.dropped))
+            .map_err(SimError::Output)?;
+    }
     writeln!(out, "end: {how}")
         .and_then(|()| out.flush())
         .map_err(SimError::Output)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// What `sim --live` draws: the scenario plant's link lengths and body, the scenario's terrain.
+fn live_setup(scenario: &Scenario) -> Result<crate::live::SceneSetup, SimError> {
+    let params = scenario.plant_params()?;
+    Ok(crate::live::SceneSetup {
+        geometry: crate::controller::kinematics::LegGeometry {
+            l1: params.legs.upper_length,
+            l2: params.legs.lower_length,
+            ..crate::controller::kinematics::LegGeometry::prototype()
+        },
+        body: crate::live::BodyShape {
+            hip_offset: params.body.hip_offset,
+            size: params.body.size,
+        },
+        terrain: Some(crate::land::terrain_view(scenario)),
+        origin_xy: [scenario.initial.x, scenario.initial.y],
+    })
+}
+
+/// Turns the plant's ground truth into the live view's plain [`crate::live::TruthFrame`], with
+/// each foot's tangential speed while in contact from the previous sample (as the recorder
+/// derives it).
+#[derive(Debug, Default)]
+struct SlipSpeed {
+    last: Option<(f64, [[f64; 3]; 4])>,
+}
+
+impl SlipSpeed {
+    fn frame(&mut self, t: &landing_gear_hil::plant::GroundTruth) -> crate::live::TruthFrame {
+        let mut slip = [0.0; 4];
+        if let Some((t0, feet0)) = self.last {
+            let dt = t.time - t0;
+            if dt > 0.0 {
+                for leg in 0..4 {
+                    if t.foot_in_contact[leg] {
+                        let dx = t.feet_world[leg][0] - feet0[leg][0];
+                        let dy = t.feet_world[leg][1] - feet0[leg][1];
+                        slip[leg] = dx.hypot(dy) / dt;
+                    }
+                }
+            }
+        }
+        self.last = Some((t.time, t.feet_world));
+        crate::live::TruthFrame {
+            record: crate::record::SimTruth {
+                // The plant's own time is the board time of a simulated run; the publisher sets
+                // the host time when it logs.
+                stamp: crate::record::Stamp::new(0, (t.time * 1e6).round() as u64),
+                com_m: t.com_position,
+                vel_m_s: t.com_velocity,
+                rpy_rad: [t.roll, t.pitch, t.yaw],
+                feet_m: t.feet_world,
+                normal_force_n: t.foot_normal_force,
+                slip_m_s: slip,
+                body_contact: t.body_contact,
+                rope_tension_n: t.rope_tension,
+            },
+            body_m: t.body_position,
+            joint_rad: t.joint_angles,
+        }
+    }
 }

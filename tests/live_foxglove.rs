@@ -1,30 +1,83 @@
-//! `land --realtime --live` watched by an independent client of the Foxglove WebSocket protocol
-//! (`tests/python/live_client.py`, the `websockets` package): it subscribes to every channel,
-//! receives at least 90 % of the cycles on `/estimate` while subscribed (board
-//! time span of what it got), every JSON message validates against its
-//! advertised JSON Schema (`jsonschema`) and every `/tf` and `/scene` message decodes with its
-//! advertised protobuf descriptors (`protobuf`) and has the scene's structure.
+//! `--live` watched by independent clients of the Foxglove WebSocket protocol
+//! (`tests/python/live_client.py`, the `websockets` package).
 //!
-//! Needs `pip install websockets jsonschema protobuf`. Without them the test is skipped with a
-//! message, except under CI (`CI` set), where it fails.
+//! `land --realtime --live`: one client subscribes to every channel and receives at least 90 %
+//! of the cycles on `/estimate` while subscribed (board time span of what it got); every JSON
+//! message validates against its advertised JSON Schema (`jsonschema`) and every `/tf` and
+//! `/scene` message decodes with its advertised protobuf descriptors (`protobuf`) and has the
+//! scene's structure (each force arrow starts at its foot as `/tf` puts it, the terrain is
+//! there). At the same time a second client reads slowly: the server drops for it, while the
+//! first still gets its 90 % and the daemon's publisher drops nothing (the summary counts).
+//!
+//! `sim --live`: a client receives the simulator's ground truth, `/tf` and `/scene` (with the
+//! scenario's steps), all validating.
+//!
+//! Needs `pip install websockets jsonschema protobuf`. Without them the tests are skipped with
+//! a message, except under CI (`CI` set), where they fail.
 #![allow(clippy::unwrap_used, clippy::panic)] // tests may unwrap
 
 #[path = "external_tool/mod.rs"]
 mod external_tool;
 
 use std::io::{BufRead, BufReader, Read};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 
 const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/live_client.py");
 const LAYOUT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/foxglove-layout.json");
 
-#[test]
-fn a_foxglove_client_watches_a_realtime_landing() {
-    if !external_tool::python_modules(
-        "live_foxglove",
+fn python_ready(test: &str) -> bool {
+    external_tool::python_modules(
+        test,
         &["websockets", "jsonschema", "google.protobuf"],
         "python3 -m pip install websockets jsonschema protobuf",
-    ) {
+    )
+}
+
+fn client(url: &str, extra: &[&str]) -> Child {
+    Command::new("python3")
+        .arg(SCRIPT)
+        .arg(url)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn client_result(c: Child) -> serde_json::Value {
+    let out = c.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "client failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn count(seen: &serde_json::Value, topic: &str) -> u64 {
+    seen["counts"][topic].as_u64().unwrap_or(0)
+}
+
+/// The checks every client's report must pass: no validation error, the scene's structure, the
+/// arrows at the feet.
+fn assert_scene(seen: &serde_json::Value, terrain_cubes: u64) {
+    assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
+    assert!(seen.get("timed_out").is_none(), "{seen}");
+    assert_eq!(
+        seen["scene_ids"],
+        serde_json::json!(["body", "forces", "legs", "terrain"]),
+        "{seen}"
+    );
+    assert_eq!(seen["terrain_cubes"], terrain_cubes, "{seen}");
+    assert_eq!(seen["tf_frames"].as_array().unwrap().len(), 13, "{seen}");
+    assert!(seen["arrow_foot_checked"].as_u64().unwrap() > 0, "{seen}");
+    let off = seen["arrow_foot_max_m"].as_f64().unwrap();
+    assert!(off < 1e-6, "an arrow is {off} m from its foot: {seen}");
+}
+
+#[test]
+fn a_foxglove_client_watches_a_realtime_landing() {
+    if !python_ready("live_foxglove") {
         return;
     }
     let mut land = Command::new(env!("CARGO_BIN_EXE_landing-gear"))
@@ -52,43 +105,36 @@ fn a_foxglove_client_watches_a_realtime_landing() {
         let _ = stderr.read_to_string(&mut rest);
         rest
     });
-    let client = Command::new("python3")
-        .arg(SCRIPT)
-        .arg(&url)
-        .arg("--layout")
-        .arg(LAYOUT)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let fast = client(&url, &["--layout", LAYOUT]);
+    // Reads one frame per 50 ms, a sixth of what the server sends.
+    let slow = client(&url, &["--slow-ms", "50"]);
     let land_out = land.wait_with_output().unwrap();
     let land_err = drain.join().unwrap();
     let summary: serde_json::Value = serde_json::from_slice(&land_out.stdout)
         .unwrap_or_else(|e| panic!("land printed no JSON ({e}): {said}{land_err}"));
-    let client_out = client.wait_with_output().unwrap();
-    assert!(
-        client_out.status.success(),
-        "client failed: {}",
-        String::from_utf8_lossy(&client_out.stderr)
-    );
-    let seen: serde_json::Value = serde_json::from_slice(&client_out.stdout).unwrap();
+    let seen = client_result(fast);
+    let slow_seen = client_result(slow);
 
-    assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
-    assert!(seen.get("timed_out").is_none(), "{seen}");
+    assert_scene(&seen, 1);
     // The share of the cycles while subscribed: from the first /estimate the client got to the
     // last, in board time (the cycles before the client connected are not the server's to keep).
     let cycles = summary["cycles"].as_u64().unwrap();
     let rate = summary["rate_hz"].as_f64().unwrap();
-    let estimates = seen["counts"]["/estimate"].as_u64().unwrap_or(0);
+    let estimates = count(&seen, "/estimate");
     let first = seen["estimate_first_board_us"].as_f64().unwrap();
     let last = seen["estimate_last_board_us"].as_f64().unwrap();
     let span_cycles = ((last - first) * 1e-6 * rate).round() + 1.0;
     let share = estimates as f64 / span_cycles;
+    let slow_estimates = count(&slow_seen, "/estimate");
     eprintln!(
         "/estimate: {estimates} messages over {span_cycles} cycles while subscribed ({:.1} %), \
-         {cycles} cycles in the run; counts {}",
+         {cycles} cycles in the run; counts {}; slow client: {slow_estimates} /estimate, counts {}; \
+         summary live {}, overruns {}",
         100.0 * share,
-        seen["counts"]
+        seen["counts"],
+        slow_seen["counts"],
+        summary["live"],
+        summary["fault_counts"]["overruns"],
     );
     assert!(
         share >= 0.9,
@@ -98,22 +144,88 @@ fn a_foxglove_client_watches_a_realtime_landing() {
         estimates as f64 >= 0.5 * cycles as f64,
         "the client saw too little of the run: {estimates} of {cycles}"
     );
-    for topic in ["/tf", "/scene", "/present", "/goals", "/events"] {
-        assert!(
-            seen["counts"][topic].as_u64().unwrap_or(0) > 0,
-            "{topic} never arrived: {seen}"
-        );
+    for topic in ["/tf", "/scene", "/present", "/goals", "/events", "/panel"] {
+        assert!(count(&seen, topic) > 0, "{topic} never arrived: {seen}");
     }
-    assert_eq!(
-        seen["scene_ids"],
-        serde_json::json!(["body", "fsr", "ground", "legs"])
+    // The slow client was dropped from (it got clearly less), what it got is still valid, and
+    // the daemon's side never waited: nothing dropped before the server, all of it counted.
+    assert_eq!(slow_seen["errors"], serde_json::json!([]), "{slow_seen}");
+    assert!(
+        (slow_estimates as f64) < 0.8 * estimates as f64,
+        "the slow client was not dropped from: {slow_estimates} of {estimates}"
     );
-    assert_eq!(seen["tf_frames"].as_array().unwrap().len(), 13, "{seen}");
-    // The layout: a 3D panel beside the four plot panels, every plot path in the stream.
+    assert_eq!(summary["live"]["dropped"], 0, "{summary}");
+    assert!(summary["live"]["published"].as_u64().unwrap() >= cycles, "{summary}");
+    // The layout: a 3D panel beside the four plots and the stage strip, every path streamed.
     assert_eq!(
         seen["layout_panels"],
-        serde_json::json!(["3D", "Plot", "Plot", "Plot", "Plot"])
+        serde_json::json!(["3D", "Plot", "Plot", "Plot", "Plot", "StateTransitions"])
     );
-    assert_eq!(seen["layout_paths_checked"], 11, "{seen}");
+    assert_eq!(seen["layout_paths_checked"], 16, "{seen}");
     assert_eq!(summary["locked"], true, "{summary}");
+}
+
+#[test]
+fn a_foxglove_client_watches_the_simulators_ground_truth() {
+    if !python_ready("live_foxglove") {
+        return;
+    }
+    let mut sim = Command::new(env!("CARGO_BIN_EXE_landing-gear"))
+        .args([
+            "sim",
+            "--scenario",
+            "steps12",
+            "--duration",
+            "3",
+            "--live",
+            "127.0.0.1:0",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdout = BufReader::new(sim.stdout.take().unwrap());
+    let mut said = String::new();
+    let url = loop {
+        let mut line = String::new();
+        assert!(
+            stdout.read_line(&mut line).unwrap() > 0,
+            "sim ended without a live address: {said}"
+        );
+        said.push_str(&line);
+        if let Some(u) = line.trim().strip_prefix("live: ") {
+            break u.to_owned();
+        }
+    };
+    let c = client(&url, &[]);
+    let mut rest = String::new();
+    stdout.read_to_string(&mut rest).unwrap();
+    assert!(sim.wait().unwrap().success(), "{said}{rest}");
+    let seen = client_result(c);
+    let field = |key: &str| -> u64 {
+        rest.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .unwrap_or_else(|| panic!("no {key} in {rest}"))
+            .trim()
+            .parse()
+            .unwrap()
+    };
+    let published = field("live-published:");
+    let dropped = field("live-dropped:");
+    let truths = count(&seen, "/sim/truth");
+    eprintln!(
+        "sim --live: published {published}, dropped {dropped}; client counts {}",
+        seen["counts"]
+    );
+    // steps12: the base plane and three raised patches.
+    assert_scene(&seen, 4);
+    assert_eq!(dropped, 0);
+    assert_eq!(count(&seen, "/tf"), truths);
+    assert_eq!(count(&seen, "/scene"), truths);
+    // The client subscribes after `live:` is printed; the samples before are not its.
+    assert!(
+        truths * 2 >= published && truths > 0,
+        "{truths} of {published}: {seen}"
+    );
+    assert!(rest.contains("end: scenario-ended"), "{rest}");
 }

@@ -1,13 +1,18 @@
 //! `--live [ADDR]`: watch a test as it runs, in Foxglove (or any client of the Foxglove WebSocket
 //! protocol), through the `foxglove` SDK's WebSocket server.
 //!
-//! Channels (JSON, with the recording's JSON Schemas, `src/record/messages.rs`): `/estimate`,
-//! `/goals`, `/present` every cycle with a controller output (estimate) or goals, `/events` per
-//! daemon event. The 3D scene (Foxglove's protobuf schemas): `/tf` (`foxglove.FrameTransforms`:
-//! `world -> body` from the estimated roll and pitch and the lowest foot at z = 0, then per leg
-//! `body -> thigh_XX -> shin_XX -> foot_XX` from the encoders, `src/controller/kinematics.rs`)
-//! and `/scene` (`foxglove.SceneUpdate`: the body box, a line per leg hip-knee-foot, the ground
-//! under the feet, and the filtered FSR reading of each foot as an upward arrow).
+//! From the daemon (`run`, `land`; [`Feed::Daemon`]), JSON channels with the recording's JSON
+//! Schemas (`src/record/messages.rs`): `/estimate`, `/goals`, `/present` every cycle with a
+//! controller output (estimate) or goals, `/events` per daemon event, and the live-only
+//! `/panel` ([`Panel`]: the stage and the goals as hip-foot distances, for the layout's plots).
+//! From the simulator (`sim`; [`Feed::Truth`]): `/sim/truth` (the recording's `SimTruth`).
+//!
+//! The 3D scene (Foxglove's protobuf schemas), both feeds: `/tf` (`foxglove.FrameTransforms`:
+//! `world -> body`, then per leg `body -> thigh_XX -> shin_XX -> foot_XX` from the joint angles)
+//! and `/scene` (`foxglove.SceneUpdate`: the body box, a line per leg hip-knee-foot, the
+//! terrain when it is known, and a contact-force arrow per foot). From the daemon the joint
+//! angles are the encoders' and the arrows the filtered FSR readings; from the simulator both
+//! are ground truth (the arrows: normal force). See `scene.rs` for how the body is placed.
 //!
 //! The cycle never waits on the server: the observer copies what it needs into a fixed-size
 //! record and offers it to a bounded queue ([`QUEUE`]); a full queue drops the record and
@@ -26,18 +31,21 @@ use std::time::Duration;
 
 use foxglove::{Channel, Context, RawChannel, Schema};
 
-use crate::controller::kinematics::LegGeometry;
 use crate::daemon::{CycleReport, DaemonEvent, Observer};
-use crate::record::{Estimate, Event, EventKind, Goals, Present, RecordMessage, Stamp};
+use crate::record::schema::{array, nullable, number, object, one_of, uint};
+use crate::record::{
+    Estimate, Event, EventKind, Goals, Present, RecordMessage, SimTruth, Stage, Stamp,
+};
 
-pub use scene::{BodyShape, PROTOTYPE_BODY};
+pub use scene::{BodyShape, SceneSetup, StepPatch, TerrainView, PROTOTYPE_BODY};
 
 /// The default `--live` address.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// Records the publisher may have queued before new ones are dropped.
 pub const QUEUE: usize = 256;
-/// Messages the SDK queues per client before it drops that client's oldest.
-pub const CLIENT_BACKLOG: usize = 1024;
+/// Messages the SDK queues per client before it drops that client's oldest: about 2 s of the
+/// daemon's channels at 20 Hz, so a client that falls behind sees fresh data, not a backlog.
+pub const CLIENT_BACKLOG: usize = 256;
 
 /// The `--live` flags of `run`, `land` and `sim`.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -112,13 +120,78 @@ pub fn parse_addr(address: &str, allow_remote: bool) -> Result<SocketAddr, LiveE
     Ok(addr)
 }
 
-/// What the live view did, for the end-of-run log line.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What the live view did, for the summary and the end-of-run log line.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct LiveStats {
-    /// Records published.
+    /// Records (cycles, events, ground-truth samples) published.
     pub published: u64,
-    /// Records dropped because the publisher's queue was full.
+    /// Records dropped because the publisher's queue was full (the cycle never waits).
     pub dropped: u64,
+}
+
+/// What feeds the server.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Feed {
+    /// The daemon's cycles and events (`run`, `land`): the recording's channels and `/panel`.
+    Daemon,
+    /// The simulator's ground truth (`sim`): `/sim/truth`.
+    Truth,
+}
+
+/// One sample of the simulator's ground truth, as `sim` fills it from the plant (a plain type:
+/// the live view does not depend on the simulator crate).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TruthFrame {
+    /// What `/sim/truth` carries (the recording's message).
+    pub record: SimTruth,
+    /// Body origin (box centre) in the world, m.
+    pub body_m: [f64; 3],
+    /// Joint angles `[hip, knee]` per leg, servo convention, rad.
+    pub joint_rad: [[f64; 2]; 4],
+}
+
+/// `/panel`: what the layout plots besides the recording's channels (live only, not recorded).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Panel {
+    /// Clocks of the cycle.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The controller's stage as a number, 0 flight .. 4 locked ([`Stage::ALL`] order).
+    pub stage: u8,
+    /// The same stage by name.
+    pub stage_name: &'static str,
+    /// Per leg: the goals as vertical hip-to-foot distances, m (as `/present.hip_foot_m`).
+    pub goal_hip_foot_m: [f64; 4],
+}
+
+impl RecordMessage for Panel {
+    const TOPIC: &'static str = "/panel";
+    const SCHEMA_NAME: &'static str = "landing_gear.LivePanel";
+    fn schema() -> serde_json::Value {
+        object(
+            "LivePanel",
+            "Stage and goal hip-foot distances per cycle (live view only)",
+            &[
+                (
+                    "host_time_ns",
+                    uint(u64::MAX, "Host time, ns since the Unix epoch"),
+                ),
+                (
+                    "board_time_us",
+                    nullable(uint(u64::MAX, "Board clock, µs; null when not applicable")),
+                ),
+                ("stage", uint(4, "Stage, 0 flight .. 4 locked")),
+                ("stage_name", one_of(&Stage::NAMES, "Stage")),
+                (
+                    "goal_hip_foot_m",
+                    array(number("m"), 4, "Goal hip-foot distance per leg"),
+                ),
+            ],
+        )
+    }
+    fn stamp(&self) -> Stamp {
+        self.stamp
+    }
 }
 
 /// One cycle, as the publisher needs it (fixed size: nothing allocated in the cycle).
@@ -136,6 +209,7 @@ struct CycleRec {
 enum Rec {
     Cycle(CycleRec),
     Event(Duration, Option<u64>, DaemonEvent),
+    Truth(TruthFrame),
 }
 
 #[derive(Debug, Default)]
@@ -164,12 +238,19 @@ impl std::fmt::Debug for LiveServer {
     }
 }
 
-/// The channels the publisher logs to.
-struct Channels {
+/// The daemon's channels.
+struct DaemonChannels {
     estimate: Arc<RawChannel>,
     goals: Arc<RawChannel>,
     present: Arc<RawChannel>,
     events: Arc<RawChannel>,
+    panel: Arc<RawChannel>,
+}
+
+/// The channels the publisher logs to.
+struct Channels {
+    daemon: Option<DaemonChannels>,
+    truth: Option<Arc<RawChannel>>,
     tf: Channel<foxglove::schemas::FrameTransforms>,
     scene: Channel<foxglove::schemas::SceneUpdate>,
 }
@@ -184,32 +265,40 @@ fn json_channel<M: RecordMessage>(ctx: &Arc<Context>) -> Result<Arc<RawChannel>,
 }
 
 impl LiveServer {
-    /// Starts the server `args` asks for (`Ok(None)` without `--live`), with the leg geometry
-    /// and body shape the 3D scene is drawn with.
+    /// Starts the server `args` asks for (`Ok(None)` without `--live`), fed by `feed`, with the
+    /// geometry, body and terrain the 3D scene is drawn with.
     pub fn from_args(
         args: &LiveArgs,
-        geometry: LegGeometry,
-        body: BodyShape,
+        feed: Feed,
+        setup: SceneSetup,
     ) -> Result<Option<Self>, LiveError> {
         let Some(address) = &args.live else {
             return Ok(None);
         };
         let addr = parse_addr(address, args.live_allow_remote)?;
-        Self::start(addr, geometry, body).map(Some)
+        Self::start(addr, feed, setup).map(Some)
     }
 
     /// Starts the server at `addr`.
-    pub fn start(
-        addr: SocketAddr,
-        geometry: LegGeometry,
-        body: BodyShape,
-    ) -> Result<Self, LiveError> {
+    pub fn start(addr: SocketAddr, feed: Feed, setup: SceneSetup) -> Result<Self, LiveError> {
         let ctx = Context::new();
+        let daemon = match feed {
+            Feed::Daemon => Some(DaemonChannels {
+                estimate: json_channel::<Estimate>(&ctx)?,
+                goals: json_channel::<Goals>(&ctx)?,
+                present: json_channel::<Present>(&ctx)?,
+                events: json_channel::<Event>(&ctx)?,
+                panel: json_channel::<Panel>(&ctx)?,
+            }),
+            Feed::Truth => None,
+        };
+        let truth = match feed {
+            Feed::Truth => Some(json_channel::<SimTruth>(&ctx)?),
+            Feed::Daemon => None,
+        };
         let channels = Channels {
-            estimate: json_channel::<Estimate>(&ctx)?,
-            goals: json_channel::<Goals>(&ctx)?,
-            present: json_channel::<Present>(&ctx)?,
-            events: json_channel::<Event>(&ctx)?,
+            daemon,
+            truth,
             tf: ctx.channel_builder("/tf").build(),
             scene: ctx.channel_builder("/scene").build(),
         };
@@ -253,7 +342,7 @@ impl LiveServer {
             let counters = counters.clone();
             std::thread::Builder::new()
                 .name("live-publish".into())
-                .spawn(move || publish_loop(&rx, &channels, &counters, &geometry, &body))
+                .spawn(move || publish_loop(&rx, &channels, &counters, &setup))
                 .map_err(LiveError::Thread)?
         };
         tracing::info!("live view at ws://{bound}");
@@ -307,8 +396,15 @@ impl LiveServer {
                 dropped = stats.dropped,
                 "live view fell behind: records dropped"
             );
+        } else {
+            tracing::info!(published = stats.published, dropped = 0, "live view closed");
         }
         stats
+    }
+
+    /// Offers one ground-truth sample (`sim`); never waits: a full queue drops and counts it.
+    pub fn offer_truth(&self, truth: TruthFrame) {
+        self.offer(Rec::Truth(truth));
     }
 
     fn offer(&self, rec: Rec) {
@@ -364,15 +460,11 @@ fn log_json<M: RecordMessage>(ch: &RawChannel, msg: &M) {
     }
 }
 
-fn publish_loop(
-    rx: &Receiver<Rec>,
-    ch: &Channels,
-    counters: &Counters,
-    geometry: &LegGeometry,
-    body: &BodyShape,
-) {
+fn publish_loop(rx: &Receiver<Rec>, ch: &Channels, counters: &Counters, setup: &SceneSetup) {
     let origin_ns = crate::record::host_time_ns_now();
     let mut last_estimate: Option<(f64, f64, [f64; 4])> = None;
+    let mut last_goals: Option<[u16; 8]> = None;
+    let mut stage = Stage::Flight;
     while let Ok(rec) = rx.recv() {
         match rec {
             Rec::Cycle(c) => {
@@ -381,73 +473,124 @@ fn publish_loop(
                     host_time_ns: host_ns,
                     board_time_us: c.board_time_us,
                 };
-                if let Some((roll, pitch, fsr, range)) = c.estimate {
+                if let Some((roll, pitch, fsr, _)) = c.estimate {
                     last_estimate = Some((roll, pitch, fsr));
-                    log_json(
-                        &ch.estimate,
-                        &Estimate {
-                            stamp,
-                            roll_rad: roll,
-                            pitch_rad: pitch,
-                            fsr_filtered: fsr,
-                            range_filtered_mm: range,
-                        },
-                    );
                 }
-                if let Some(g) = c.goals {
-                    log_json(
-                        &ch.goals,
-                        &Goals {
-                            stamp,
-                            ticks: g,
-                            rad: g.map(crate::controller::kinematics::ticks_to_angle),
-                        },
-                    );
+                last_goals = c.goals.or(last_goals);
+                let pose = scene::Pose::from_encoders(setup, &c.present, last_estimate);
+                if let Some(d) = &ch.daemon {
+                    publish_cycle(d, &c, stamp, &pose, last_goals, stage, setup);
                 }
-                let pose = scene::Pose::from_encoders(geometry, body, &c.present, last_estimate);
-                log_json(
-                    &ch.present,
-                    &Present {
-                        stamp,
-                        ticks: c.present,
-                        read_mask: c.read_mask,
-                        rad: c.present.map(crate::controller::kinematics::ticks_to_angle),
-                        hip_foot_m: pose.hip_foot_m(),
-                    },
-                );
-                if ch.tf.has_sinks() {
-                    ch.tf.log(&pose.transforms(host_ns));
-                }
-                if ch.scene.has_sinks() {
-                    ch.scene.log(&pose.scene(host_ns, body));
-                }
+                publish_scene(ch, &pose, host_ns, setup);
             }
             Rec::Event(host_time, board_time_us, e) => {
                 let stamp = Stamp {
                     host_time_ns: origin_ns + host_time.as_nanos() as u64,
                     board_time_us,
                 };
-                use crate::controller::Event as C;
-                let kind = match e {
-                    DaemonEvent::Controller(C::Touchdown(_)) => EventKind::Touchdown,
-                    DaemonEvent::Controller(C::AllDown) => EventKind::AllDown,
-                    DaemonEvent::Controller(C::Locked) => EventKind::Lock,
-                    DaemonEvent::Controller(C::Reset) => EventKind::Reset,
-                    DaemonEvent::Stage(_) => EventKind::Stage,
-                    DaemonEvent::TelemetrySilent { .. } => EventKind::TelemetrySilent,
-                    DaemonEvent::TelemetryBack => EventKind::TelemetryBack,
-                    DaemonEvent::ServoBack { .. } => EventKind::ServoBack,
-                    DaemonEvent::HoldStarted { .. } => EventKind::Hold,
-                    DaemonEvent::Resumed { .. } => EventKind::Resume,
-                    DaemonEvent::Tipped { .. } => EventKind::Tipped,
-                    DaemonEvent::LegSaturated { .. } => EventKind::LegSaturated,
-                    DaemonEvent::Overrun { .. } => EventKind::Overrun,
-                    DaemonEvent::ServoFault { .. } => EventKind::Fault,
-                };
-                log_json(&ch.events, &Event::new(stamp, kind, e.to_string()));
+                if let DaemonEvent::Stage(s) = e {
+                    stage = s;
+                }
+                if let Some(d) = &ch.daemon {
+                    log_json(&d.events, &Event::new(stamp, event_kind(&e), e.to_string()));
+                }
+            }
+            Rec::Truth(mut t) => {
+                let host_ns = crate::record::host_time_ns_now();
+                t.record.stamp.host_time_ns = host_ns;
+                if let Some(truth) = &ch.truth {
+                    log_json(truth, &t.record);
+                }
+                publish_scene(ch, &scene::Pose::from_truth(setup, &t), host_ns, setup);
             }
         }
         counters.published.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+fn publish_scene(ch: &Channels, pose: &scene::Pose, host_ns: u64, setup: &SceneSetup) {
+    if ch.tf.has_sinks() {
+        ch.tf.log(&pose.transforms(host_ns));
+    }
+    if ch.scene.has_sinks() {
+        ch.scene.log(&pose.scene(host_ns, setup));
+    }
+}
+
+fn publish_cycle(
+    d: &DaemonChannels,
+    c: &CycleRec,
+    stamp: Stamp,
+    pose: &scene::Pose,
+    goals: Option<[u16; 8]>,
+    stage: Stage,
+    setup: &SceneSetup,
+) {
+    use crate::controller::kinematics::ticks_to_angle;
+    if let Some((roll, pitch, fsr, range)) = c.estimate {
+        log_json(
+            &d.estimate,
+            &Estimate {
+                stamp,
+                roll_rad: roll,
+                pitch_rad: pitch,
+                fsr_filtered: fsr,
+                range_filtered_mm: range,
+            },
+        );
+    }
+    if let Some(g) = c.goals {
+        log_json(
+            &d.goals,
+            &Goals {
+                stamp,
+                ticks: g,
+                rad: g.map(ticks_to_angle),
+            },
+        );
+    }
+    log_json(
+        &d.present,
+        &Present {
+            stamp,
+            ticks: c.present,
+            read_mask: c.read_mask,
+            rad: c.present.map(ticks_to_angle),
+            hip_foot_m: pose.hip_foot_m(),
+        },
+    );
+    if let Some(g) = goals {
+        let goal_pose = scene::Pose::from_encoders(setup, &g, None);
+        let index = Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0);
+        log_json(
+            &d.panel,
+            &Panel {
+                stamp,
+                stage: index as u8,
+                stage_name: Stage::NAMES[index],
+                goal_hip_foot_m: goal_pose.hip_foot_m(),
+            },
+        );
+    }
+}
+
+fn event_kind(e: &DaemonEvent) -> EventKind {
+    use crate::controller::Event as C;
+    match e {
+        DaemonEvent::Controller(C::Touchdown(_)) => EventKind::Touchdown,
+        DaemonEvent::Controller(C::AllDown) => EventKind::AllDown,
+        DaemonEvent::Controller(C::Locked) => EventKind::Lock,
+        DaemonEvent::Controller(C::Reset) => EventKind::Reset,
+        DaemonEvent::Stage(_) => EventKind::Stage,
+        DaemonEvent::TelemetrySilent { .. } => EventKind::TelemetrySilent,
+        DaemonEvent::TelemetryBack => EventKind::TelemetryBack,
+        DaemonEvent::ServoBack { .. } => EventKind::ServoBack,
+        DaemonEvent::HoldStarted { .. } => EventKind::Hold,
+        DaemonEvent::Resumed { .. } => EventKind::Resume,
+        DaemonEvent::Tipped { .. } => EventKind::Tipped,
+        DaemonEvent::LegSaturated { .. } => EventKind::LegSaturated,
+        DaemonEvent::Overrun { .. } => EventKind::Overrun,
+        DaemonEvent::ServoFault { .. } => EventKind::Fault,
     }
 }
 
@@ -468,5 +611,27 @@ mod tests {
             parse_addr("nonsense", false),
             Err(LiveError::BadAddress { .. })
         ));
+    }
+
+    #[test]
+    fn panel_validates_against_its_schema() {
+        let p = Panel {
+            stamp: Stamp::new(1, 2),
+            stage: 3,
+            stage_name: Stage::NAMES[3],
+            goal_hip_foot_m: [0.1; 4],
+        };
+        let v = serde_json::to_value(p).unwrap();
+        crate::record::schema::validate(&Panel::schema(), &v).unwrap();
+    }
+
+    #[test]
+    fn a_full_queue_drops_and_counts_instead_of_waiting() {
+        let counters = Counters::default();
+        let (tx, _rx) = sync_channel::<u8>(2);
+        for i in 0..5 {
+            crate::observe::offer_or_count(&tx, &counters.dropped, i);
+        }
+        assert_eq!(counters.dropped.load(Ordering::Relaxed), 3);
     }
 }
