@@ -4,11 +4,12 @@
 hip-foot distance (present and goal). It is not a screenshot of the Foxglove app: it is this
 client's own drawing of the data it received.
 
-    landing-gear land --realtime --live 127.0.0.1:8765 &
-    python3 docs/live_view.py ws://127.0.0.1:8765 docs/live-view.png
+    python3 docs/live_view.py ws://127.0.0.1:8765 docs/live-view.png &
+    landing-gear land --realtime --live 127.0.0.1:8765
 
-Needs `pip install websockets protobuf matplotlib`. Subscribes to every channel until the
-server closes (the landing ends), then draws the last /scene with the /tf of the same cycle.
+Needs `pip install websockets protobuf matplotlib`. Waits up to 30 s for the server, subscribes
+to every channel until the server closes (the landing ends), then draws the last /scene with the
+/tf of the same cycle.
 """
 import asyncio
 import base64
@@ -40,7 +41,16 @@ async def receive(url):
     data = {"/estimate": [], "/present": [], "/panel": [], "/sim/truth": []}
     last = {"tf": None, "scene": None, "pair": None}
     subs = {}
-    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+    # Started before the landing: wait for the server (30 s) so the whole landing is received.
+    for _ in range(300):
+        try:
+            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None)
+            break
+        except OSError:
+            await asyncio.sleep(0.1)
+    else:
+        sys.exit(f"no server at {url}")
+    async with ws:
         try:
             while True:
                 frame = await ws.recv()
@@ -70,11 +80,16 @@ async def receive(url):
                 elif c["topic"] == "/scene":
                     last["scene"] = msg
                     tf = last["tf"]
-                    if tf and tf.transforms and tf.transforms[0].timestamp == msg.entities[0].timestamp:
+                    # Same cycle (the two channels' classes differ: compare the values).
+                    if tf and tf.transforms and ns(tf.transforms[0].timestamp) == ns(msg.entities[0].timestamp):
                         last["pair"] = (tf, msg)
         except websockets.ConnectionClosed:
             pass
     return data, last["pair"]
+
+
+def ns(ts):
+    return ts.seconds * 1_000_000_000 + ts.nanos
 
 
 def qrot(q, v):
@@ -105,25 +120,55 @@ def cube_faces(c, frame, tfs):
     return [[pts[i] for i in f] for f in idx]
 
 
+def clip_top(face, window):
+    """The part of a planar face over the x/y window (by its x/y bounds), on the face's plane."""
+    (x0, y0, z0), p1, p2 = face[0], face[1], face[3]
+    u = [p1[i] - face[0][i] for i in range(3)]
+    v = [p2[i] - face[0][i] for i in range(3)]
+    n = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+    xs, ys = [p[0] for p in face], [p[1] for p in face]
+    lo_x, hi_x = max(min(xs), window[0]), min(max(xs), window[1])
+    lo_y, hi_y = max(min(ys), window[2]), min(max(ys), window[3])
+    if lo_x >= hi_x or lo_y >= hi_y or abs(n[2]) < 1e-9:
+        return None
+
+    def z(x, y):
+        return z0 - (n[0] * (x - x0) + n[1] * (y - y0)) / n[2]
+
+    return [(x, y, z(x, y)) for x, y in ((lo_x, lo_y), (hi_x, lo_y), (hi_x, hi_y), (lo_x, hi_y))]
+
+
 def draw_scene(ax, pair):
     tf, scene = pair
     tfs = {t.child_frame_id: t for t in tf.transforms}
-    for e in scene.entities:
+    body = tfs["body"].translation
+    r = 0.3
+    window = (body.x - r, body.x + r, body.y - r, body.y + r)
+    # Terrain first, the gear over it (matplotlib does not sort large faces by depth well).
+    ax.computed_zorder = False
+    order = sorted(scene.entities, key=lambda e: e.id != "terrain")
+    for z, e in enumerate(order):
         for c in e.cubes:
             rgba = (c.color.r, c.color.g, c.color.b, c.color.a)
-            ax.add_collection3d(Poly3DCollection(cube_faces(c, e.frame_id, tfs), facecolor=rgba,
-                                                 edgecolor=(0.2, 0.2, 0.2, 0.3), linewidth=0.3))
+            faces = cube_faces(c, e.frame_id, tfs)
+            if e.id == "terrain":
+                # The top face (the ground surface), cut to the window around the body.
+                faces = [clip_top(faces[-1], window)]
+                if faces[0] is None:
+                    continue
+                rgba = (c.color.r, c.color.g, c.color.b, 0.35)
+            ax.add_collection3d(Poly3DCollection(faces, facecolor=rgba, zorder=z,
+                                                 edgecolor=(0.2, 0.2, 0.2, 0.5), linewidth=0.5))
         for line in e.lines:
             pts = [to_world(tfs, e.frame_id, (p.x, p.y, p.z)) for p in line.points]
             ax.plot(*zip(*pts), color=(line.color.r, line.color.g, line.color.b), linewidth=3,
-                    marker="o", markersize=3)
+                    marker="o", markersize=3, zorder=10)
         for a in e.arrows:
             p = to_world(tfs, e.frame_id, (a.pose.position.x, a.pose.position.y, a.pose.position.z))
             d = qrot(a.pose.orientation, (1.0, 0.0, 0.0))
             n = a.shaft_length + a.head_length
-            ax.quiver(*p, *(n * x for x in d), color="red", linewidth=2, arrow_length_ratio=0.25)
-    body = tfs["body"].translation
-    r = 0.3
+            ax.quiver(*p, *(n * x for x in d), color="red", linewidth=2, arrow_length_ratio=0.25,
+                      zorder=11)
     ax.set_xlim(body.x - r, body.x + r)
     ax.set_ylim(body.y - r, body.y + r)
     ax.set_zlim(body.z - 0.4, body.z + 0.2)

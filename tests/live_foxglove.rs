@@ -155,7 +155,10 @@ fn a_foxglove_client_watches_a_realtime_landing() {
         "the slow client was not dropped from: {slow_estimates} of {estimates}"
     );
     assert_eq!(summary["live"]["dropped"], 0, "{summary}");
-    assert!(summary["live"]["published"].as_u64().unwrap() >= cycles, "{summary}");
+    assert!(
+        summary["live"]["published"].as_u64().unwrap() >= cycles,
+        "{summary}"
+    );
     // The layout: a 3D panel beside the four plots and the stage strip, every path streamed.
     assert_eq!(
         seen["layout_panels"],

@@ -205,6 +205,9 @@ struct CycleRec {
     read_mask: u8,
 }
 
+// Unboxed on purpose: the queue's slots (QUEUE x ~360 B) are allocated once; a box would
+// allocate per record.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 enum Rec {
     Cycle(CycleRec),

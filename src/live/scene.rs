@@ -118,11 +118,7 @@ impl TerrainView {
             size: Some(v3(size)),
             color: grey,
         };
-        let plane = [
-            2.0 * GROUND_HALF_M,
-            2.0 * GROUND_HALF_M,
-            GROUND_THICKNESS_M,
-        ];
+        let plane = [2.0 * GROUND_HALF_M, 2.0 * GROUND_HALF_M, GROUND_THICKNESS_M];
         match self {
             Self::Flat { height } => vec![slab(
                 [origin[0], origin[1], height - GROUND_THICKNESS_M / 2.0],
