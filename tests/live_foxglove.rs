@@ -232,3 +232,20 @@ fn a_foxglove_client_watches_the_simulators_ground_truth() {
     );
     assert!(rest.contains("end: scenario-ended"), "{rest}");
 }
+
+#[test]
+fn sim_refuses_a_remote_live_address_without_the_flag() {
+    let out = Command::new(env!("CARGO_BIN_EXE_landing-gear"))
+        .args(["sim", "--duration", "1", "--live", "0.0.0.0:0"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--live-allow-remote"), "{err}");
+    // Refused before any pty was made: nothing on stdout.
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
