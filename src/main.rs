@@ -95,8 +95,8 @@ struct LandArgs {
     /// Record the landing to this MCAP file.
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
-    /// Operator note stored in the recording.
-    #[arg(long, value_name = "TEXT")]
+    /// Operator note stored in the recording (needs --record: nothing else keeps it).
+    #[arg(long, value_name = "TEXT", requires = "record")]
     note: Option<String>,
     /// After the landing, draw the four-panel figure (as `landing-gear plot`) to OUT.png|svg.
     #[arg(long, value_name = "OUT.png|svg")]

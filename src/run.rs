@@ -42,8 +42,8 @@ pub struct RunArgs {
     /// Record the session to this MCAP file.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
-    /// Operator note stored in the recording.
-    #[arg(long, value_name = "TEXT")]
+    /// Operator note stored in the recording (needs --record: nothing else keeps it).
+    #[arg(long, value_name = "TEXT", requires = "record")]
     pub note: Option<String>,
     #[command(flatten)]
     pub mavlink: crate::mavlink_link::MavlinkArgs,

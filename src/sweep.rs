@@ -9,14 +9,15 @@
 //!
 //! A varied key is `section.key` of the scenario file (`terrain.angle_deg`, `rig.rate`, ...): the
 //! value is written into the scenario's TOML and the scenario is parsed and validated again, so
-//! an unknown key or a value out of its range is the scenario's own error (exit code 2).
+//! an unknown key or a value out of its range is the scenario's own error, reported against the
+//! `--vary` argument (exit code 2).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use landing_gear_hil::scenario::Scenario;
+use landing_gear_hil::scenario::{Scenario, ScenarioError};
 use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -400,6 +401,37 @@ fn varied(base: &Scenario, vary: &[Vary], values: &[f64]) -> Result<Scenario, Sw
     Ok(s)
 }
 
+/// A varied scenario's parse or validation error, named by the `--vary` argument as the user
+/// gave it: its line and column would point into the TOML [`varied`] wrote, which the user
+/// never saw. The argument whose key the error names is blamed, else every `--vary`.
+fn blame_vary(e: SweepError, given: &[String], vary: &[Vary]) -> SweepError {
+    let (what, field) = match &e {
+        SweepError::Scenario(ScenarioError::Parse { message, .. }) => (message.clone(), None),
+        SweepError::Scenario(ScenarioError::Invalid { field, reason, .. }) => {
+            (format!("field `{field}`: {reason}"), Some(field.as_str()))
+        }
+        _ => return e,
+    };
+    let names = |v: &Vary| match field {
+        Some(f) => v.key == f,
+        None => v
+            .key
+            .split('.')
+            .any(|part| what.contains(&format!("`{part}`"))),
+    };
+    let mut blamed: Vec<&str> = given
+        .iter()
+        .zip(vary)
+        .filter(|(_, v)| names(v))
+        .map(|(g, _)| g.as_str())
+        .collect();
+    if blamed.is_empty() {
+        blamed = given.iter().map(String::as_str).collect();
+    }
+    let args: Vec<String> = blamed.iter().map(|g| format!("--vary {g}")).collect();
+    usage(format!("{}: {what}", args.join(", ")))
+}
+
 /// The CSV columns of a summary: every field, nested ones flattened with dots (fixed arrays by
 /// index); the lists of varying length (`faults`, `servos_faulted_at_end`, `saturated_legs`) as
 /// one JSON cell each.
@@ -640,7 +672,9 @@ pub fn run_sweep(args: &SweepArgs) -> Result<SweepReport, SweepError> {
     for (_, _, values, _) in &points {
         let key = format!("{values:?}");
         if let std::collections::btree_map::Entry::Vacant(slot) = scenarios.entry(key) {
-            slot.insert(varied(&base, &def.vary, values)?);
+            let s = varied(&base, &def.vary, values)
+                .map_err(|e| blame_vary(e, &args.vary, &def.vary))?;
+            slot.insert(s);
         }
     }
     let template = LandOptions {

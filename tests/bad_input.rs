@@ -1,91 +1,31 @@
 //! The bad-input table: the built binary on bad inputs to every subcommand except the bench
 //! tools (those are `tests/bad_input_bench.rs`): `plot`, `export`, `info`, `recover`, `replay`,
-//! `land`, `run`, `sim` and main-level usage, plus damaged recordings whose readable part is
-//! used. Each case runs under a time limit (the child is killed and the case fails on a hang)
-//! and checks the exit code of the contract (README, "Exit codes"), a substring of the message
-//! and that nothing panicked.
+//! `land`, `run`, `sim`, `sweep` and main-level usage, plus damaged recordings whose readable
+//! part is used. Each case runs under a time limit (the child is killed and the case fails on a
+//! hang) and checks the exit code of the contract (README, "Exit codes"), a substring of the
+//! message and that nothing panicked (the runner is `tests/bad_input_support`).
 //!
-//! `cargo test --test bad_input -- --nocapture` prints the cases and exit codes per subcommand.
+//! `cargo test --test bad_input -- --nocapture` prints the cases and exit codes per subcommand;
+//! `LG_BAD_INPUT_BIN=/path/to/landing-gear` runs the table against another build and reports.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests may unwrap
 
 #[path = "record_support/mod.rs"]
 mod support;
 
-use std::collections::BTreeMap;
-use std::io::{Read, Write as _};
-use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+mod bad_input_support;
 
+use std::path::Path;
+
+use bad_input_support::{Case, BUILT};
 use landing_gear::record::RecorderOptions;
 
-const BIN: &str = env!("CARGO_BIN_EXE_landing-gear");
-/// Wall time one case may take (a debug build on a loaded 2-core machine; every case is refused
-/// up front or reads a small file, so a case that needs this long hangs).
-const LIMIT: Duration = Duration::from_secs(30);
-
-/// One row: the group it is counted under, the arguments (`{dir}` is the scratch directory),
-/// the exit code and a substring of stdout + stderr.
-struct Case {
-    group: &'static str,
-    args: Vec<String>,
-    code: i32,
-    needle: &'static str,
+fn case(group: &str, args: &str, code: i32, needle: &str) -> Case {
+    Case::line(group, args, code, needle)
 }
 
-fn case(group: &'static str, args: &str, code: i32, needle: &'static str) -> Case {
-    Case {
-        group,
-        args: args.split_whitespace().map(str::to_owned).collect(),
-        code,
-        needle,
-    }
-}
-
-/// What one run gave.
-struct Ran {
-    code: Option<i32>,
-    text: String,
-    hung: bool,
-}
-
-fn run(args: &[String]) -> Ran {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env("LANDING_GEAR_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Drain both pipes on threads so a chatty child cannot block on a full pipe.
-    let mut out = child.stdout.take().unwrap();
-    let mut err = child.stderr.take().unwrap();
-    let t_out = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = out.read_to_string(&mut s);
-        s
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = err.read_to_string(&mut s);
-        s
-    });
-    let start = Instant::now();
-    let (code, hung) = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break (status.code(), false);
-        }
-        if start.elapsed() > LIMIT {
-            let _ = child.kill();
-            let _ = child.wait();
-            break (None, true);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    let text = t_out.join().unwrap() + &t_err.join().unwrap();
-    Ran { code, text, hung }
+/// The fixtures are made with the built binary, also when the table runs another one.
+fn run(args: &[String]) -> bad_input_support::Ran {
+    bad_input_support::run(BUILT, args)
 }
 
 /// The damaged and non-recording inputs every reading tool is tried on.
@@ -599,6 +539,14 @@ fn table() -> Vec<Case> {
         case("land", "land --faults drop=2", 2, "--faults"),
         case("land", "land --plot {dir}/x.jpg", 2, ".png or .svg"),
         case("land", "land --plot {dir}/nodir/x.png", 2, "does not exist"),
+        // A note is stored in the recording: without --record it would be dropped.
+        case("land", "land --note hello", 2, "--record <FILE.mcap>"),
+        case(
+            "land",
+            "land --note hello --plot {dir}/n.png",
+            2,
+            "--record <FILE.mcap>",
+        ),
     ]);
 
     // run: configuration and usage before any port is opened; then the ports.
@@ -616,6 +564,7 @@ fn table() -> Vec<Case> {
             "cannot be used",
         ),
         case("run", "run --bogus", 2, "unexpected argument"),
+        case("run", "run --note hello", 2, "--record <FILE.mcap>"),
         case(
             "run",
             "run --bus {dir}/no-bus --telemetry {dir}/no-telemetry",
@@ -680,6 +629,51 @@ fn table() -> Vec<Case> {
             "cannot be used",
         ),
     ]);
+
+    // sweep: a bad --vary is named as the user wrote it, not by a line of the scenario TOML the
+    // sweep writes internally for each grid point.
+    t.extend([
+        Case::line(
+            "sweep",
+            "sweep --scenario flat --out {dir}/sw1 --vary terrain.nosuch=1",
+            2,
+            "--vary terrain.nosuch=1: unknown field `nosuch`",
+        )
+        .lacking("flat.toml with"),
+        Case::line(
+            "sweep",
+            "sweep --scenario flat --out {dir}/sw2 --vary initial.height=0.5,1000",
+            2,
+            "--vary initial.height=0.5,1000: field `initial.height`: 1000 is outside 0..=10",
+        )
+        .lacking("flat.toml with"),
+        Case::line(
+            "sweep",
+            "sweep --scenario flat --out {dir}/sw3 --vary nosec.x=1",
+            2,
+            "--vary nosec.x=1: unknown field `nosec`",
+        )
+        .lacking("flat.toml with"),
+        case(
+            "sweep",
+            "sweep --scenario flat --out {dir}/sw4 --vary terrain.angle_deg=abc",
+            2,
+            "`abc` is not a number",
+        ),
+        case("sweep", "sweep --scenario flat", 2, "--out DIR is required"),
+        case(
+            "sweep",
+            "sweep --scenario moon --out {dir}/sw5",
+            2,
+            "(flat, slope20, steps12)",
+        ),
+        case(
+            "sweep",
+            "sweep --scenario flat --out {dir}/sw6 --jobs 0",
+            2,
+            "--jobs 0",
+        ),
+    ]);
     t
 }
 
@@ -695,57 +689,5 @@ fn every_bad_input_gets_its_exit_code_and_a_clear_message() {
         .to_owned();
     let cases = table();
     assert!(cases.len() >= 100, "{} cases", cases.len());
-
-    let mut failures = Vec::new();
-    // Per group: cases and how often each exit code was seen.
-    let mut summary: BTreeMap<&str, (usize, BTreeMap<String, usize>)> = BTreeMap::new();
-    for c in &cases {
-        let args: Vec<String> = c.args.iter().map(|a| a.replace("{dir}", &dir_s)).collect();
-        let ran = run(&args);
-        let shown = args.join(" ");
-        let seen = match (ran.hung, ran.code) {
-            (true, _) => "hang".to_owned(),
-            (false, Some(code)) => code.to_string(),
-            (false, None) => "signal".to_owned(),
-        };
-        let entry = summary.entry(c.group).or_default();
-        entry.0 += 1;
-        *entry.1.entry(seen.clone()).or_default() += 1;
-        let mut why = Vec::new();
-        if ran.hung {
-            why.push(format!("no exit within {LIMIT:?} (killed)"));
-        } else if ran.code != Some(c.code) {
-            why.push(format!("exit {seen}, expected {}", c.code));
-        }
-        if !ran.text.contains(c.needle) {
-            why.push(format!("no {:?} in the output", c.needle));
-        }
-        if ran.text.contains("panicked") {
-            why.push("panicked".to_owned());
-        }
-        if !why.is_empty() {
-            failures.push(format!(
-                "`landing-gear {shown}`: {}\n---\n{}\n---",
-                why.join("; "),
-                ran.text.trim()
-            ));
-        }
-    }
-    let mut report = format!("bad-input table: {} cases\n", cases.len());
-    for (group, (n, codes)) in &summary {
-        let codes: Vec<String> = codes.iter().map(|(c, k)| format!("{c}: {k}")).collect();
-        report.push_str(&format!(
-            "  {group:<8} {n:>3} cases, exit codes {}\n",
-            codes.join(", ")
-        ));
-    }
-    // Straight to stdout: shown with --nocapture.
-    let _ = std::io::stdout().write_all(report.as_bytes());
-    assert!(
-        failures.is_empty(),
-        "{} of {} cases failed:\n{}",
-        failures.len(),
-        cases.len(),
-        failures.join("\n")
-    );
+    bad_input_support::run_table("bad_input", &cases, &|a| a.replace("{dir}", &dir_s));
 }

@@ -7,7 +7,14 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_landing-gear");
+/// The built binary, or `LG_BAD_INPUT_BIN` (as for the bad-input tables): these tests can then
+/// be pointed at an older build to show what they catch.
+fn bin() -> String {
+    std::env::var("LG_BAD_INPUT_BIN")
+        .ok()
+        .filter(|b| !b.is_empty())
+        .unwrap_or_else(|| env!("CARGO_BIN_EXE_landing-gear").to_owned())
+}
 
 /// Kills the child on drop, so a failing test leaves no process behind.
 struct Reaper(Child);
@@ -57,7 +64,7 @@ fn until_ready(out: &mut BufReader<ChildStdout>) -> Vec<String> {
 }
 
 fn spawn_sim(args: &[&str]) -> (Reaper, BufReader<ChildStdout>, Vec<String>) {
-    let mut child = Command::new(BIN)
+    let mut child = Command::new(bin())
         .arg("sim")
         .args(args)
         .stdout(Stdio::piped())
@@ -84,7 +91,7 @@ fn sigterm_ends_sim_at_the_largest_time_scale_within_a_second() {
 
 #[test]
 fn a_time_scale_the_plant_cannot_follow_is_refused() {
-    let out = Command::new(BIN)
+    let out = Command::new(bin())
         .args([
             "sim",
             "--realtime",
@@ -120,7 +127,7 @@ fn monitor_keeps_a_sigint_that_arrives_during_bus_reads() {
     ]);
     for round in 0..3 {
         let mut monitor = Reaper(
-            Command::new(BIN)
+            Command::new(bin())
                 .args(["monitor", "--port", link_s, "--plain", "--interval-ms", "1"])
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
