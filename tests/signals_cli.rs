@@ -91,19 +91,31 @@ fn sigterm_ends_sim_at_the_largest_time_scale_within_a_second() {
 
 #[test]
 fn a_time_scale_the_plant_cannot_follow_is_refused() {
-    let out = Command::new(bin())
-        .args([
-            "sim",
-            "--realtime",
-            "--time-scale",
-            "1e8",
-            "--duration",
-            "2",
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    // Under a time limit: a build that accepts 1e8 spins and ignores SIGTERM, and the test
+    // must fail, not wait for it.
+    let mut sim = Reaper(
+        Command::new(bin())
+            .args([
+                "sim",
+                "--realtime",
+                "--time-scale",
+                "1e8",
+                "--duration",
+                "2",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let code = exit_within(&mut sim.0, Duration::from_secs(10));
+    assert_eq!(
+        code,
+        Some(2),
+        "sim --time-scale 1e8: not refused within 10 s"
+    );
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut sim.0.stderr.take().unwrap(), &mut err).unwrap();
     assert!(
         err.contains("--time-scale") && err.contains("0.01..=100"),
         "{err}"
