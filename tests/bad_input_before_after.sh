@@ -3,18 +3,22 @@
 # tests/bad_input_bench.rs) against an old build and against this tree's build, runs the other
 # tests that cover the issue's items against the old build or tree, and writes docs/BAD_INPUT.md.
 #
-#   tests/bad_input_before_after.sh OLD_TREE
+#   tests/bad_input_before_after.sh OLD_TREE [PREV_BIN]
 #
 # OLD_TREE is a checkout of the state before the issue-9 work with its binary built, e.g.
 #   git worktree add --detach ../wt9old 913e15f
 #   mkdir -p ../wt9old/target && cp -a target/debug ../wt9old/target/   # dependencies only
 #   (cd ../wt9old && cargo build --bin landing-gear)
 # The tables' fixtures and simulated buses always come from this tree; only the binary is old.
+# PREV_BIN, optional, is a binary built just before the fixes that came after the issue-9 work
+# (`land --note` without `--record`, `sweep --vary` errors: `sweep` did not exist at OLD_TREE);
+# bad_input.rs is run against it as well, for those items.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 OLD_TREE=$(cd "${1:?usage: $0 OLD_TREE (a built checkout of the pre-fix state)}" && pwd)
 OLD_BIN="$OLD_TREE/target/debug/landing-gear"
+PREV_BIN="${2:-}"
 NEW_BIN="$PWD/target/debug/landing-gear"
 [ -x "$OLD_BIN" ] || { echo "$OLD_BIN: not built" >&2; exit 2; }
 OLD_REV=$(git -C "$OLD_TREE" rev-parse --short HEAD)
@@ -34,6 +38,13 @@ tables() { # $1 binary, $2 TSV file
 }
 echo "== tables against $OLD_BIN ($OLD_REV)"
 tables "$OLD_BIN" "$WORK/before.tsv"
+: >"$WORK/prev.tsv"
+if [ -n "$PREV_BIN" ]; then
+    echo "== bad_input against $PREV_BIN"
+    LG_BAD_INPUT_BIN="$PREV_BIN" LG_BAD_INPUT_TSV="$WORK/prev.tsv" \
+        cargo test --test bad_input -- --nocapture 2>/dev/null \
+        | grep -E '^(bad_input|  )' | grep -v $'\t' || true
+fi
 echo "== tables against $NEW_BIN ($NEW_REV)"
 tables "$NEW_BIN" "$WORK/after.tsv"
 
@@ -60,5 +71,5 @@ for t in ci_gates_formatting_and_clippy_with_warnings_denied \
 done
 
 python3 tests/bad_input_report.py "$WORK/before.tsv" "$WORK/after.tsv" "$WORK/other.tsv" \
-    "$OLD_REV" "$NEW_REV" >docs/BAD_INPUT.md
+    "$OLD_REV" "$NEW_REV" "$WORK/prev.tsv" "${PREV_BIN:+$(basename "$PREV_BIN")}" >docs/BAD_INPUT.md
 echo "wrote docs/BAD_INPUT.md"

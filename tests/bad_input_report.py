@@ -1,6 +1,6 @@
 """Writes docs/BAD_INPUT.md (to stdout) from the runs of tests/bad_input_before_after.sh.
 
-Arguments: before.tsv after.tsv other.tsv OLD_REV NEW_REV. The TSV rows are those the
+Arguments: before.tsv after.tsv other.tsv OLD_REV NEW_REV [prev.tsv PREV_NAME]. The TSV rows are those the
 bad-input runner writes (tests/bad_input_support); other.tsv has `test<TAB>before<TAB>now`.
 """
 
@@ -29,6 +29,8 @@ with open(sys.argv[3], encoding="utf-8") as f:
         name, b, n = line.rstrip("\n").split("\t")
         other[name] = (b, n)
 old_rev, new_rev = sys.argv[4], sys.argv[5]
+prev = load(sys.argv[6]) if len(sys.argv) > 7 and sys.argv[7] else {}
+prev_name = sys.argv[7] if prev else ""
 
 # The issue's items: (item, table cases as (table, case name), other tests by name).
 B, BB = "bad_input", "bad_input_bench"
@@ -82,15 +84,16 @@ ITEMS = [
      [(B, "export {dir}/good.mcap -o {dir}/nodir/")], []),
     ("config: `[run] control = \"hold\"` in a scenario is accepted and never read",
      [(BB, "land --scenario {dir}/hold.toml")], []),
-    ("CI: no fmt or clippy gate", [],
+    ("CI: no fmt or clippy gate (the gates were already in `.ci/run` at the old state: commit "
+     "cbb39bd, \"CI gates fmt, clippy\", predates it)", [],
      ["ci_rules::ci_gates_formatting_and_clippy_with_warnings_denied"]),
     ("CI: `unwrap_used` only a warning", [],
      ["ci_rules::the_workspace_denies_unwrap_expect_and_print_stdout"]),
     ("CI: external-tool tests skip behind three different gates", [],
      ["ci_rules::tests_that_need_an_external_tool_skip_through_the_one_helper"]),
-    ("(found while there) `land --note` / `run --note` without `--record` has no effect",
+    ("(found while there; before = PREV) `land --note` / `run --note` without `--record` has no effect",
      [(B, "land --note hello"), (B, "land --note hello --plot {dir}/n.png"), (B, "run --note hello")], []),
-    ("(found while there) a bad `sweep --vary` names a line of an internal TOML",
+    ("(found while there; before = PREV) a bad `sweep --vary` names a line of an internal TOML",
      [(B, "sweep --scenario flat --out {dir}/sw1 --vary terrain.nosuch=1"),
       (B, "sweep --scenario flat --out {dir}/sw2 --vary initial.height=0.5,1000"),
       (B, "sweep --scenario flat --out {dir}/sw3 --vary nosec.x=1")], []),
@@ -160,15 +163,23 @@ w("One row per item of the issue's list: the tests that cover it and what they g
 w("pre-fix state. Table cases are named `table: arguments`; other tests `file::test`, run with")
 w("`LG_BAD_INPUT_BIN` set to the old binary (`signals_cli`, which runs the binary) or `LG_TREE`")
 w("set to the old checkout (`ci_rules`, which reads `.ci/run`, `Cargo.toml` and the test sources).")
+if prev:
+    w(f"The last two rows were fixed after the issue-9 work; their \"before\" is `{prev_name}`, a")
+    w("build of the tree just before those fixes (`sweep` did not exist at the old state).")
 w("")
 w("| item | covered by | before | now | fails before? |")
 w("|---|---|---|---|---|")
 for item, cases, tests in ITEMS:
+    # The two defects fixed after the issue-9 work: "before" is the build just before the fix.
+    late = "before = PREV" in item
+    if late:
+        item = item.replace("PREV", f"`{prev_name}`" if prev else "(no PREV_BIN given) " + old_rev)
+    base = prev if late and prev else before
     cov, bef, now = [], [], []
     failed_before, pass_now = False, True
     for table, name in cases:
         for k in lookup(table, name):
-            b, a = before.get(k), after[k]
+            b, a = base.get(k), after[k]
             cov.append(f"{table}: `{cell(name)}`")
             bef.append(f"{seen(b)} ({'pass' if b['result'] == 'pass' else 'fail'})" if b else "not run")
             now.append(f"{seen(a)} ({'pass' if a['result'] == 'pass' else 'fail'})")
