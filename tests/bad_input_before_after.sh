@@ -23,7 +23,9 @@ NEW_BIN="$PWD/target/debug/landing-gear"
 [ -x "$OLD_BIN" ] || { echo "$OLD_BIN: not built" >&2; exit 2; }
 OLD_REV=$(git -C "$OLD_TREE" rev-parse --short HEAD)
 NEW_REV=$(git rev-parse --short HEAD)
-[ -z "$(git status --porcelain)" ] || NEW_REV="$NEW_REV with uncommitted changes"
+# The report being rewritten does not count as a change.
+[ -z "$(git status --porcelain -- . ':!docs/BAD_INPUT.md')" ] ||
+    NEW_REV="$NEW_REV with uncommitted changes"
 WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
 
