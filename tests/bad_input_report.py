@@ -85,7 +85,8 @@ ITEMS = [
     ("config: `[run] control = \"hold\"` in a scenario is accepted and never read",
      [(BB, "land --scenario {dir}/hold.toml")], []),
     ("CI: no fmt or clippy gate (the gates were already in `.ci/run` at the old state: commit "
-     "cbb39bd, \"CI gates fmt, clippy\", predates it)", [],
+     "cbb39bd, \"CI gates fmt, clippy\", predates it; against the tree before it, "
+     "`LG_TREE=<checkout of cbb39bd~1> cargo test --test ci_rules` fails all 3 tests)", [],
      ["ci_rules::ci_gates_formatting_and_clippy_with_warnings_denied"]),
     ("CI: `unwrap_used` only a warning", [],
      ["ci_rules::the_workspace_denies_unwrap_expect_and_print_stdout"]),
