@@ -47,6 +47,20 @@ pub fn parse_duration_s(s: &str) -> Result<f64, String> {
     }
 }
 
+/// `land --after-lock`: seconds, 0..=[`crate::land::MAX_AFTER_LOCK`].
+pub fn parse_after_lock(s: &str) -> Result<std::time::Duration, String> {
+    let max = crate::land::MAX_AFTER_LOCK.as_secs_f64();
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of seconds"))?;
+    if v.is_finite() && (0.0..=max).contains(&v) {
+        Ok(std::time::Duration::from_secs_f64(v))
+    } else {
+        Err(format!("{s} is outside 0..={max} seconds"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -62,5 +76,9 @@ mod tests {
         assert_eq!(parse_duration_s("0"), Ok(0.0));
         assert!(parse_duration_s("-1").is_err());
         assert!(parse_duration_s("inf").is_err());
+        assert_eq!(parse_after_lock("5"), Ok(std::time::Duration::from_secs(5)));
+        assert!(parse_after_lock("60.5").is_err());
+        assert!(parse_after_lock("-1").is_err());
+        assert!(parse_after_lock("NaN").is_err());
     }
 }

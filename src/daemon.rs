@@ -789,8 +789,9 @@ where
     }
 
     /// Runs cycles until `stop` fires, the landing locks and `settle_after_lock` passes (when
-    /// given), the gear tips, `max_cycles` is reached or a link fails; then, on every one of
-    /// those paths, holds the legs where they are and turns the LED off.
+    /// given), the gear tips, `max_cycles` is reached (a landing locked before it still gets its
+    /// settle time) or a link fails; then, on every one of those paths, holds the legs where
+    /// they are and turns the LED off.
     pub async fn run(
         &mut self,
         observer: &mut dyn Observer,
@@ -821,7 +822,9 @@ where
                 return Ok(StopReason::Requested);
             }
             let tick = self.core.tick();
-            if max_cycles.is_some_and(|m| tick >= m) {
+            // A lock before the cycle limit still gets its settle time (bounded by it).
+            let settling = locked_at_tick.is_some() && settle_ticks.is_some();
+            if max_cycles.is_some_and(|m| tick >= m && !settling) {
                 return Ok(StopReason::CycleLimit);
             }
             if let (Some(at), Some(settle)) = (locked_at_tick, settle_ticks) {

@@ -19,13 +19,21 @@ use serde::Serialize;
 
 use crate::bus::BusTap;
 use crate::config::{ConfigError, DaemonConfig};
-use crate::controller::{AttitudeLaw, Event, Stage};
+use crate::controller::{AttitudeLaw, Event, LockMode, Stage};
 use crate::cycle::{CycleEvent, FaultCounts, TIPPED_RAD};
 use crate::daemon::{
     CycleReport, Daemon, DaemonError, DaemonEvent, Observer, PortNames, StartupReport, StopReason,
 };
 use crate::health::{HealthSnapshot, LinkHealth};
 use crate::transport::{open_serial, TransportError};
+
+/// Longest `--after-lock` time: enough for the thesis' settling checks, short enough that a
+/// mistyped value cannot run a landing for hours.
+pub const MAX_AFTER_LOCK: Duration = Duration::from_secs(60);
+
+/// The balanced band of the thesis' lock (0.01 rad, App. C), deg: the band the tilt after the
+/// lock is judged against ([`AfterLock::within_band`]).
+pub const LOCK_BAND_DEG: f64 = 0.57;
 
 /// The daemon configuration `land` uses unless `--config` names another file.
 pub const DEFAULT_SIM_CONFIG: &str = include_str!("../config/sim.toml");
@@ -79,6 +87,8 @@ pub struct LandOptions {
     pub scenario: String,
     /// Attitude law override.
     pub controller: Option<AttitudeLaw>,
+    /// Lock mode override (the configuration's `[controller] lock`).
+    pub lock: Option<LockMode>,
     /// Control rate override, Hz.
     pub rate_hz: Option<u32>,
     /// Wall-clock pacing instead of lockstep.
@@ -91,7 +101,8 @@ pub struct LandOptions {
     pub single_link: bool,
     /// Fault specification for the simulator (`sim --faults` syntax).
     pub faults: Option<String>,
-    /// Time to keep running after the lock to measure the final attitude.
+    /// Time to keep running after the lock to measure the final attitude and the drift after
+    /// the lock (at most [`MAX_AFTER_LOCK`]); a lock before the scenario's end gets all of it.
     pub settle_after_lock: Duration,
     /// What connects the daemon to the simulator.
     pub wire: Wire,
@@ -114,6 +125,7 @@ impl Default for LandOptions {
         Self {
             scenario: "slope20".to_owned(),
             controller: None,
+            lock: None,
             rate_hz: None,
             realtime: false,
             seed: None,
@@ -177,8 +189,17 @@ pub struct LandSummary {
     pub horizontal_drift_m: f64,
     /// Ground truth: largest foot slip from its touchdown point, m.
     pub max_foot_slip_m: f64,
-    /// Ground truth: anything but the feet touched the ground.
+    /// Ground truth: anything but the feet touched the ground (at any time of the run).
     pub body_contact: bool,
+    /// Ground truth: simulated time the body first touched the ground, s.
+    pub body_contact_s: Option<f64>,
+    /// Ground truth: deepest body penetration into the ground, m (0 without body contact).
+    pub body_contact_depth_m: f64,
+    /// Landing resets (the gear lifted, or a flight controller's reset): the touchdown, lock
+    /// and peak figures describe the landing after the last one.
+    pub resets: u32,
+    /// Ground truth from the lock to the end of the run (`None` when it never locked).
+    pub after_lock: Option<AfterLock>,
     /// Simulated duration of the run, s.
     pub duration_s: f64,
     /// Cycles run.
@@ -213,6 +234,35 @@ pub struct LandSummary {
     /// The exit code `land` returns for this landing (0 locked, 1 not locked, 3 a servo or a
     /// link faulted at the end, 4 tipped or body contact).
     pub exit_code: u8,
+}
+
+/// Ground truth from the lock to the end of the run: how far the locked gear drifted.
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct AfterLock {
+    /// Simulated time from the lock to the end of the run, s.
+    pub duration_s: f64,
+    /// Peak true |roll| after the lock, deg.
+    pub true_peak_roll_deg: f64,
+    /// Peak true |pitch| after the lock, deg.
+    pub true_peak_pitch_deg: f64,
+    /// True roll at the end minus at the lock, deg.
+    pub roll_drift_deg: f64,
+    /// True pitch at the end minus at the lock, deg.
+    pub pitch_drift_deg: f64,
+    /// Horizontal CoM displacement from the lock to the end, m.
+    pub com_horizontal_m: f64,
+    /// Vertical CoM displacement from the lock to the end, m (negative = sank).
+    pub com_vertical_m: f64,
+}
+
+impl AfterLock {
+    /// True when the run went on at least `for_s` after the lock and the true |roll| and
+    /// |pitch| stayed within `band_deg` all that time.
+    pub fn within_band(&self, band_deg: f64, for_s: f64) -> bool {
+        self.duration_s + 1e-9 >= for_s
+            && self.true_peak_roll_deg <= band_deg
+            && self.true_peak_pitch_deg <= band_deg
+    }
 }
 
 /// A fault as the summary lists it.
@@ -290,6 +340,33 @@ impl LandSummary {
             self.feet_loaded,
             if self.body_contact { "YES" } else { "no" }
         );
+        if let Some(t) = self.body_contact_s {
+            let _ = writeln!(
+                s,
+                "  body contact   first at {t:.2} s, deepest {:.4} m",
+                self.body_contact_depth_m
+            );
+        }
+        if let Some(a) = &self.after_lock {
+            let _ = writeln!(
+                s,
+                "  after lock     {:.2} s: true peak |roll| {:.2} deg, |pitch| {:.2} deg; drift roll {:+.2} deg, pitch {:+.2} deg, CoM {:.3} m horizontal, {:+.3} m vertical",
+                a.duration_s,
+                a.true_peak_roll_deg,
+                a.true_peak_pitch_deg,
+                a.roll_drift_deg,
+                a.pitch_drift_deg,
+                a.com_horizontal_m,
+                a.com_vertical_m
+            );
+        }
+        if self.resets > 0 {
+            let _ = writeln!(
+                s,
+                "  resets         {} (figures above are of the landing after the last)",
+                self.resets
+            );
+        }
         let b = &self.health.bus;
         let t = &self.health.telemetry;
         let _ = writeln!(
@@ -407,6 +484,8 @@ struct SummaryObserver<'s, 'e> {
     first_touchdown: Option<f64>,
     lock_time: Option<f64>,
     drift_origin: Option<[f64; 2]>,
+    /// The plant's truth at the lock: the origin of [`LandSummary::after_lock`].
+    lock_truth: Option<GroundTruth>,
     last_truth: Option<GroundTruth>,
     extra: Option<&'e mut dyn LandObserver>,
 }
@@ -414,6 +493,46 @@ struct SummaryObserver<'s, 'e> {
 impl SummaryObserver<'_, '_> {
     fn window_open(&self) -> bool {
         self.first_touchdown.is_some() && self.lock_time.is_none()
+    }
+
+    /// A landing reset: the landing starts over, so does everything the summary says about
+    /// it. Tipping, body contact and faults are of the whole run and stay.
+    fn restart_landing(&mut self) {
+        let s = &mut self.summary;
+        s.resets = s.resets.saturating_add(1);
+        s.touchdown_s = [None; 4];
+        s.all_down_s = None;
+        s.lock_s = None;
+        s.locked = false;
+        s.fsr_at_lock = None;
+        s.foot_forces_at_lock_n = None;
+        s.peak_roll_deg = 0.0;
+        s.peak_pitch_deg = 0.0;
+        s.true_peak_roll_deg = 0.0;
+        s.true_peak_pitch_deg = 0.0;
+        s.after_lock = None;
+        self.first_touchdown = None;
+        self.lock_time = None;
+        self.drift_origin = None;
+        self.lock_truth = None;
+    }
+}
+
+/// The drift from the lock (`at`) to `now`, with the peaks of `prev` carried on.
+fn after_lock(at: &GroundTruth, now: &GroundTruth, prev: Option<AfterLock>) -> AfterLock {
+    let prev = prev.unwrap_or_default();
+    let (dx, dy) = (
+        now.com_position[0] - at.com_position[0],
+        now.com_position[1] - at.com_position[1],
+    );
+    AfterLock {
+        duration_s: (now.time - at.time).max(0.0),
+        true_peak_roll_deg: prev.true_peak_roll_deg.max(now.roll.to_degrees().abs()),
+        true_peak_pitch_deg: prev.true_peak_pitch_deg.max(now.pitch.to_degrees().abs()),
+        roll_drift_deg: (now.roll - at.roll).to_degrees(),
+        pitch_drift_deg: (now.pitch - at.pitch).to_degrees(),
+        com_horizontal_m: dx.hypot(dy),
+        com_vertical_m: now.com_position[2] - at.com_position[2],
     }
 }
 
@@ -469,6 +588,14 @@ impl Observer for SummaryObserver<'_, '_> {
         if truth.roll.abs() > TIPPED_RAD || truth.pitch.abs() > TIPPED_RAD {
             self.summary.tipped = true;
         }
+        if let Some(at) = &self.lock_truth {
+            self.summary.after_lock = Some(after_lock(at, &truth, self.summary.after_lock));
+        }
+        // `crashed` latches a touch between two cycles too; it is stamped at the cycle that saw it.
+        if (truth.body_contact || truth.crashed) && self.summary.body_contact_s.is_none() {
+            self.summary.body_contact_s = Some(truth.time);
+        }
+        self.summary.body_contact_depth_m = truth.max_body_penetration;
         if let Some(extra) = self.extra.as_deref_mut() {
             extra.on_truth(&recorder_truth(&truth));
             extra.on_cycle(report);
@@ -497,13 +624,12 @@ impl Observer for SummaryObserver<'_, '_> {
                 self.lock_time = Some(t);
                 self.summary.lock_s = Some(t);
                 self.summary.locked = true;
+                let truth = self.sim.truth();
+                self.summary.after_lock = Some(after_lock(&truth, &truth, None));
+                self.lock_truth = Some(truth);
             }
-            // A reset before the lock starts the landing over: the window restarts.
-            DaemonEvent::Controller(Event::Reset) if self.lock_time.is_none() => {
-                self.first_touchdown = None;
-                self.summary.touchdown_s = [None; 4];
-                self.summary.all_down_s = None;
-            }
+            // A reset (the gear lifted) starts the landing over.
+            DaemonEvent::Controller(Event::Reset) => self.restart_landing(),
             CycleEvent::Tipped { .. } => self.summary.tipped = true,
             CycleEvent::LegSaturated { leg } => {
                 self.summary.saturated_legs.push(format!("{leg:?}"));
@@ -585,6 +711,9 @@ impl LandOptions {
         if let Some(law) = self.controller {
             config.controller.attitude = law;
         }
+        if let Some(lock) = self.lock {
+            config.controller.lock = lock;
+        }
         if let Some(rate) = self.rate_hz {
             if !(1..=1000).contains(&rate) {
                 return Err(LandError::Usage(format!(
@@ -592,6 +721,12 @@ impl LandOptions {
                 )));
             }
             config.cycle.rate_hz = rate;
+        }
+        if self.settle_after_lock > MAX_AFTER_LOCK {
+            return Err(LandError::Usage(format!(
+                "after-lock time {:?}: must be at most {:?}",
+                self.settle_after_lock, MAX_AFTER_LOCK
+            )));
         }
         config.link.arrangement = if self.single_link {
             Arrangement::Single
@@ -700,6 +835,7 @@ pub async fn land_with(
         first_touchdown: None,
         lock_time: None,
         drift_origin: None,
+        lock_truth: None,
         last_truth: None,
         extra,
     };
@@ -788,6 +924,7 @@ pub async fn land_with(
         summary.feet_loaded = truth.foot_normal_force.iter().filter(|f| **f > 1.0).count() as u8;
         summary.max_foot_slip_m = truth.max_slip.iter().copied().fold(0.0, f64::max);
         summary.body_contact = truth.body_contact || truth.crashed;
+        summary.body_contact_depth_m = truth.max_body_penetration;
         if let Some(o) = observer.drift_origin {
             summary.horizontal_drift_m = ((truth.com_position[0] - o[0]).powi(2)
                 + (truth.com_position[1] - o[1]).powi(2))

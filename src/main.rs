@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use landing_gear::controller::AttitudeLaw;
+use landing_gear::controller::{AttitudeLaw, LockMode};
 use landing_gear::land::{LandError, LandOptions, Wire};
 
 /// Hardware-in-the-loop bridge for the adaptive robotic landing gear: the landing controller
@@ -70,6 +70,10 @@ struct LandArgs {
     /// Attitude controller.
     #[arg(long, value_enum)]
     controller: Option<ControllerArg>,
+    /// What the legs hold after the lock: the present positions (the firmware's) or the last
+    /// goals (default: the configuration's `[controller] lock`).
+    #[arg(long, value_enum)]
+    lock: Option<LockArg>,
     /// Control rate, Hz (the thesis firmware ran at 20).
     #[arg(long, value_name = "HZ")]
     rate: Option<u32>,
@@ -83,6 +87,10 @@ struct LandArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Keep landing this long after the lock (0..=60 s) to measure the drift after it.
+    #[arg(long, value_name = "SECONDS", default_value = "1",
+          value_parser = landing_gear::bounds::parse_after_lock)]
+    after_lock: std::time::Duration,
     /// Daemon configuration (default: the built-in config/sim.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -115,6 +123,12 @@ struct LandArgs {
 enum WireArg {
     Ptys,
     Memory,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum LockArg {
+    Present,
+    Goals,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -162,12 +176,17 @@ fn land(args: LandArgs) -> ExitCode {
     let opts = LandOptions {
         scenario: args.scenario,
         controller: args.controller.map(Into::into),
+        lock: args.lock.map(|l| match l {
+            LockArg::Present => LockMode::Present,
+            LockArg::Goals => LockMode::Goals,
+        }),
         rate_hz: args.rate,
         realtime: args.realtime,
         seed: args.seed,
         config: args.config,
         single_link: args.single_link,
         faults: args.faults,
+        settle_after_lock: args.after_lock,
         wire: match args.wire {
             WireArg::Ptys => Wire::Ptys,
             WireArg::Memory => Wire::Memory,
@@ -362,10 +381,12 @@ fn main() -> ExitCode {
         Command::Land(LandArgs {
             scenario: "slope20".to_owned(),
             controller: None,
+            lock: None,
             rate: None,
             realtime: false,
             seed: None,
             json: false,
+            after_lock: std::time::Duration::from_secs(1),
             config: None,
             single_link: false,
             faults: None,

@@ -413,6 +413,8 @@ fn summary_columns() -> Vec<String> {
         fsr_at_lock: Some([0.0; 4]),
         foot_forces_at_lock_n: Some([0.0; 4]),
         error: Some(String::new()),
+        body_contact_s: Some(0.0),
+        after_lock: Some(crate::land::AfterLock::default()),
         ..LandSummary::default()
     };
     flatten_summary(&template).into_keys().collect::<Vec<_>>()

@@ -77,6 +77,24 @@ fn sim_config_loads_with_the_thesis_simulation_lengths() {
 }
 
 #[test]
+fn prototype_locks_at_the_present_positions_and_the_simulator_keeps_the_goals() {
+    use landing_gear::controller::{ControllerConfig, LockMode};
+    let p = DaemonConfig::load(config_path("prototype.toml")).unwrap();
+    let s = DaemonConfig::load(config_path("sim.toml")).unwrap();
+    assert_eq!(p.controller.lock, LockMode::Present);
+    assert_eq!(s.controller.lock, LockMode::Goals);
+    // An omitted key keeps the prototype preset (the firmware's behaviour).
+    assert_eq!(ControllerConfig::default().lock, LockMode::Present);
+    assert_eq!(ControllerConfig::simulator().lock, LockMode::Goals);
+    let bad = prototype_source().replacen("lock = \"present\"", "lock = \"nowhere\"", 1);
+    let err = load_as_prototype(&bad).unwrap_err().to_string();
+    assert!(
+        err.contains("controller.lock") || err.contains("nowhere"),
+        "{err}"
+    );
+}
+
+#[test]
 fn both_configs_share_the_wiring() {
     let p = DaemonConfig::load(config_path("prototype.toml")).unwrap();
     let s = DaemonConfig::load(config_path("sim.toml")).unwrap();

@@ -4,6 +4,7 @@
 
 use landing_gear::controller::config::AttitudeLaw;
 use landing_gear::controller::config::ForceConfig;
+use landing_gear::controller::config::LockMode;
 use landing_gear::controller::{
     Controller, ControllerConfig, Event, LedMode, Leg, LegGeometry, Measurements, Output, Stage,
 };
@@ -126,10 +127,17 @@ fn armed(hz: u64) -> Rig {
 
 /// As [`armed`] with another force law.
 fn armed_with(hz: u64, force: ForceConfig) -> Rig {
-    let cfg = ControllerConfig {
-        force,
-        ..ControllerConfig::simulator()
-    };
+    armed_cfg(
+        hz,
+        ControllerConfig {
+            force,
+            ..ControllerConfig::simulator()
+        },
+    )
+}
+
+/// As [`armed`] with another configuration.
+fn armed_cfg(hz: u64, cfg: ControllerConfig) -> Rig {
     let mut r = Rig::new(cfg, hz);
     r.step(100, [0; 4]);
     for _ in 0..hz {
@@ -205,8 +213,18 @@ fn stage1_force_pd_eq_5_1_touched_latch_and_fixed_extension_by_hand() {
 
 #[test]
 fn stage2_lock_after_exactly_one_second_at_20_hz_and_200_hz() {
-    for hz in [20u64, 200] {
-        let mut r = armed(hz);
+    for (hz, lock) in [
+        (20u64, LockMode::Present),
+        (200, LockMode::Present),
+        (20, LockMode::Goals),
+    ] {
+        let mut r = armed_cfg(
+            hz,
+            ControllerConfig {
+                lock,
+                ..ControllerConfig::simulator()
+            },
+        );
         let dt = 1.0 / hz as f64;
         r.present = [
             Some(800),
@@ -242,8 +260,10 @@ fn stage2_lock_after_exactly_one_second_at_20_hz_and_200_hz() {
         assert!(close(lf, want, 1e-12), "{hz} Hz: {lf} vs {want}");
         // All four in contact and level from the next sample: the 1 s timer runs.
         let n = hz as usize; // samples in one second
+        let mut last_goals = o.goals_ticks;
         for k in 1..n {
             let o = r.step(100, [1000; 4]);
+            last_goals = o.goals_ticks;
             assert_eq!(o.stage, Stage::Landing2, "{hz} Hz sample {k}");
             assert_eq!(r.ctl.state().balanced_us, k as u64 * 1_000_000 / hz);
             assert_eq!(o.led, LedMode::Blink);
@@ -255,13 +275,19 @@ fn stage2_lock_after_exactly_one_second_at_20_hz_and_200_hz() {
             (o.hold, o.led, o.moving_speed),
             (true, LedMode::On, Some(150))
         );
-        // fixPosition: goals := present positions.
-        assert_eq!(o.goals_ticks, [800, 210, 215, 820, 818, 204, 206, 821]);
+        let latched = match lock {
+            // fixPosition: goals := present positions.
+            LockMode::Present => [800, 210, 215, 820, 818, 204, 206, 821],
+            // The last commanded goals stay.
+            LockMode::Goals => last_goals,
+        };
+        assert_ne!(last_goals, [800, 210, 215, 820, 818, 204, 206, 821]);
+        assert_eq!(o.goals_ticks, latched, "{hz} Hz {lock:?}");
         // Locked: stays locked and keeps the latched goals whatever the sensors say.
         r.present = [Some(1); 8];
         let o = r.step_full(Some(100), [0; 4], 0.2, -0.1, [0.0; 2]);
         assert_eq!((o.stage, o.hold), (Stage::Locked, true));
-        assert_eq!(o.goals_ticks, [800, 210, 215, 820, 818, 204, 206, 821]);
+        assert_eq!(o.goals_ticks, latched);
     }
 }
 

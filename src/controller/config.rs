@@ -40,6 +40,19 @@ pub enum AttitudeLaw {
     SuperTwisting,
 }
 
+/// What the legs hold once the landing locks (thesis 6.3, App. C `fixPosition`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LockMode {
+    /// The firmware's: goals := present positions at the lock (the previous goal for a servo
+    /// not read then). A loaded servo sits short of its goal, so this lowers every goal by the
+    /// servo's own compliance and the body sags after the lock.
+    #[default]
+    Present,
+    /// Keep the last commanded goals: the servos keep the load they carried at the lock.
+    Goals,
+}
+
 /// Controller settings (daemon config `[controller]` table).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -68,6 +81,8 @@ pub struct ControllerConfig {
     /// Time roll and pitch must stay balanced with all feet in contact before the legs lock, s
     /// (App. C `i = 20` cycles of 50 ms; thesis 6.3 "during one second").
     pub lock_after_s: f64,
+    /// What the legs hold after the lock: `"present"` (the firmware's) or `"goals"`.
+    pub lock: LockMode,
     /// Longest sample interval integrated in one step, s: a longer gap (lost frames, a stalled
     /// host) is integrated as this much so the legs cannot jump.
     pub max_dt_s: f64,
@@ -112,6 +127,8 @@ impl ControllerConfig {
             stage2_extend_rate_m_s: 0.004,
             // 20 cycles of 50 ms.
             lock_after_s: 1.0,
+            // The firmware's fixPosition.
+            lock: LockMode::Present,
             max_dt_s: 0.25,
             speed_positioning: 150,
             speed_landing: 300,
@@ -126,9 +143,12 @@ impl ControllerConfig {
 
     /// The simulator preset: the simulator's IMU is mounted with its axes on the body FLU axes
     /// (identity, no offsets), and the body is levelled to zero pitch as in the thesis
-    /// simulations (5.5.1: "keep both angles at zero"); everything else as the prototype.
+    /// simulations (5.5.1: "keep both angles at zero"), and the lock keeps the last goals
+    /// (the thesis' simulated gear does not sag after the lock); everything else as the
+    /// prototype.
     pub fn simulator() -> Self {
         Self {
+            lock: LockMode::Goals,
             setpoints: SetpointConfig {
                 pitch_rad: 0.0,
                 ..SetpointConfig::default()

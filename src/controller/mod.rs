@@ -14,7 +14,7 @@
 //!   [`Stage::Landing2`] once all four have touched (attitude only, stage-2 gains, legs out of
 //!   contact extend slowly); [`Stage::Locked`] once all four feet are in contact and roll and
 //!   pitch have stayed within the balanced band for `lock_after_s` (goals := present
-//!   positions, LED on, Moving Speed 150).
+//!   positions or the last goals, as `lock` says; LED on, Moving Speed 150).
 //! * Lifted above 250 mm while locked (or before any touchdown), or above 500 mm at any time:
 //!   back to the initial state (App. C `resetvalues`).
 //!
@@ -48,7 +48,7 @@ pub mod kinematics;
 use std::time::Duration;
 
 pub use attitude::{AttitudeCommand, AttitudeController, GainSet};
-pub use config::{AttitudeLaw, ControllerConfig, ForceDerivative};
+pub use config::{AttitudeLaw, ControllerConfig, ForceDerivative, LockMode};
 pub use estimator::{AttitudeEstimator, Kalman, LowPass};
 pub use kinematics::{angle_to_ticks, ticks_to_angle, KinematicsError, Leg, LegGeometry};
 pub use landing_gear_protocol::telemetry::LedMode;
@@ -84,7 +84,7 @@ pub enum Stage {
     Landing1,
     /// All legs have touched: attitude control alone (stage-2 gains).
     Landing2,
-    /// Landing finished: legs hold the positions they had at lock.
+    /// Landing finished: legs hold the goals latched at lock ([`LockMode`]).
     Locked,
 }
 
@@ -106,14 +106,16 @@ pub enum Event {
 pub struct Events(u8);
 
 impl Events {
+    // Reset first: within one step a reset always comes before the touchdowns, all-down or
+    // lock that follow it (a reset requested on the ground re-touches in the same step).
     const ORDER: [Event; 7] = [
+        Event::Reset,
         Event::Touchdown(Leg::LF),
         Event::Touchdown(Leg::RF),
         Event::Touchdown(Leg::LB),
         Event::Touchdown(Leg::RB),
         Event::AllDown,
         Event::Locked,
-        Event::Reset,
     ];
 
     const fn bit(event: Event) -> u8 {
@@ -135,7 +137,7 @@ impl Events {
         self.0 == 0
     }
 
-    /// The events, touchdowns first in leg order, then AllDown, Locked, Reset.
+    /// The events in the order they happened: Reset, touchdowns in leg order, AllDown, Locked.
     pub fn iter(self) -> impl Iterator<Item = Event> {
         Self::ORDER.into_iter().filter(move |e| self.contains(*e))
     }
@@ -173,9 +175,8 @@ pub struct Output {
     /// Goal positions, ticks (eq. 4.7), NOT yet clamped: the writer applies
     /// [`crate::safety::JointLimits::clamp`] right before encoding.
     pub goals_ticks: [u16; 8],
-    /// True while locked: the goals are the positions latched at lock (present positions, the
-    /// previous goal for a servo not read then); re-sending them or writing nothing are both
-    /// correct.
+    /// True while locked: the goals are the ones latched at lock ([`LockMode`]); re-sending
+    /// them or writing nothing are both correct.
     pub hold: bool,
     /// `Some(v)` when the Moving Speed register should change to `v` (reported once per change).
     pub moving_speed: Option<u16>,
@@ -671,13 +672,16 @@ impl Controller {
         adjust.clamp(self.geom.y_max - y0, self.geom.y_min - y0)
     }
 
-    /// App. C `fixPosition`: goals := present positions (the previous goal for a servo not read
-    /// this cycle), LED on, Moving Speed back to 150.
+    /// App. C `fixPosition` with [`LockMode::Present`]: goals := present positions (the previous
+    /// goal for a servo not read this cycle); with [`LockMode::Goals`] the last goals stay. LED
+    /// on, Moving Speed back to 150.
     fn lock(&mut self, m: &Measurements, events: &mut Events) {
         let mut goals = self.output.goals_ticks;
-        for (g, p) in goals.iter_mut().zip(m.present_ticks) {
-            if let Some(p) = p {
-                *g = p;
+        if self.cfg.lock == LockMode::Present {
+            for (g, p) in goals.iter_mut().zip(m.present_ticks) {
+                if let Some(p) = p {
+                    *g = p;
+                }
             }
         }
         self.state.locked_goals = Some(goals);

@@ -19,3 +19,24 @@ pub fn land_with(
     rt.block_on(land(&plan, observer, &stop_rx))
         .expect("landing ran")
 }
+
+/// One landing over the memory wire on a current-thread runtime (as `land --wire memory`), with
+/// an optional [`landing_gear::land::LandObserver`] (it also sees the plant's truth).
+pub fn land_memory(
+    opts: LandOptions,
+    observer: Option<&mut dyn landing_gear::land::LandObserver>,
+) -> LandSummary {
+    let plan = LandOptions {
+        wire: landing_gear::land::Wire::Memory,
+        ..opts
+    }
+    .plan()
+    .expect("plan");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    rt.block_on(landing_gear::land::land_with(&plan, observer, &stop_rx))
+        .expect("landing ran")
+}
