@@ -555,6 +555,7 @@ impl Observer for SummaryObserver<'_, '_> {
                 vz_mm_s = ?out.legs.map(|l| (l.vz_m_s * 1000.0).round()),
                 forces_n = ?truth.foot_normal_force.map(|f| (f * 10.0).round() / 10.0),
                 rope_n = truth.rope_tension,
+                thrust_n = truth.thrust,
                 gyro = ?report.sample.map(|s| s.frame.gyro),
                 true_w = ?truth.angular_velocity_body.map(|w| (w.to_degrees() * 10.0).round() / 10.0),
                 yaw = truth.yaw.to_degrees(),

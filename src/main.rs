@@ -191,7 +191,6 @@ fn land(args: LandArgs) -> ExitCode {
             WireArg::Ptys => Wire::Ptys,
             WireArg::Memory => Wire::Memory,
         },
-        ..LandOptions::default()
     };
     let plan = match opts.plan() {
         Ok(p) => p,

@@ -31,8 +31,8 @@ use serde::Deserialize;
 
 use crate::faults::FaultConfig;
 use crate::plant::{
-    kinematics, parse_toml, ConfigError, InitialState, Patch, Plant, PlantError, PlantParams,
-    Pulley, Rig, Terrain, Thrust,
+    kinematics, parse_toml, AttitudeHold, ConfigError, InitialState, Patch, Plant, PlantError,
+    PlantParams, Pulley, Rig, Terrain, Thrust,
 };
 use crate::sensors::SensorConfig;
 
@@ -169,12 +169,18 @@ pub struct RigSection {
     /// Pulley: height of the rope's attachment above the body origin (m); default the top face
     /// of the body. The lab hung the helicopter by its rotor head, well above the gear.
     pub attachment_height: Option<f64>,
-    /// Thrust: gain C of eq. 3.55 (N s/m), default 20.
+    /// Thrust: gain C of eq. 3.55 (N s/m); default the plant's `[thrust]`.
     pub gain: Option<f64>,
-    /// Thrust: desired descent rate (m/s), default -0.1.
+    /// Thrust: desired descent rate (m/s); default the plant's `[thrust]`.
     pub descent_rate: Option<f64>,
-    /// Thrust: time for the lift to fade after the first touchdown (s), default 2.
+    /// Thrust: time for the lift to fade after the first ground contact (s); default the
+    /// plant's `[thrust]`.
     pub release_s: Option<f64>,
+    /// Thrust: lift bound, multiple of the weight; default the plant's `[thrust]`.
+    pub max_lift_ratio: Option<f64>,
+    /// Thrust: the helicopter holds its attitude (limited authority, plant `[thrust]` gains);
+    /// default the plant's `[thrust]`.
+    pub attitude_hold: Option<bool>,
 }
 
 /// Initial leg pose.
@@ -454,8 +460,11 @@ impl Scenario {
                 "damping",
                 "attachment_height",
             ],
-            RigKind::Thrust => &["gain", "descent_rate", "release_s"],
+            RigKind::Thrust => &["gain", "descent_rate", "release_s", "max_lift_ratio"],
         };
+        if r.attitude_hold.is_some() && r.kind != RigKind::Thrust {
+            return Err(self.invalid("rig", "attitude_hold", "not used by this rig kind"));
+        }
         for (key, v) in [
             ("anchor_height", r.anchor_height),
             ("rate", r.rate),
@@ -465,6 +474,7 @@ impl Scenario {
             ("gain", r.gain),
             ("descent_rate", r.descent_rate),
             ("release_s", r.release_s),
+            ("max_lift_ratio", r.max_lift_ratio),
         ] {
             if let Some(v) = v {
                 if !allowed.contains(&key) {
@@ -478,6 +488,7 @@ impl Scenario {
                     "damping" => (0.0, 1e5),
                     "attachment_height" => (0.0, 5.0),
                     "gain" => (0.0, 1e4),
+                    "max_lift_ratio" => (0.0, 10.0),
                     _ => (0.0, 60.0), // release_s
                 };
                 within("rig", key, v, lo, hi)?;
@@ -577,11 +588,24 @@ impl Scenario {
                 }
                 Rig::Pulley(p)
             }
-            RigKind::Thrust => Rig::Thrust(Thrust {
-                gain: r.gain.unwrap_or(20.0),
-                descent_rate: r.descent_rate.unwrap_or(-0.1),
-                release_time: r.release_s.unwrap_or(2.0),
-            }),
+            RigKind::Thrust => {
+                let t = &params.thrust;
+                Rig::Thrust(Thrust {
+                    gain: r.gain.unwrap_or(t.gain),
+                    descent_rate: r.descent_rate.unwrap_or(t.descent_rate),
+                    release_time: r.release_s.unwrap_or(t.release_s),
+                    max_lift_ratio: r.max_lift_ratio.unwrap_or(t.max_lift_ratio),
+                    hold: r
+                        .attitude_hold
+                        .unwrap_or(t.attitude_hold)
+                        .then_some(AttitudeHold {
+                            kp: t.hold_kp,
+                            kd: t.hold_kd,
+                            hub_height: t.hub_height,
+                            max_cyclic_rad: t.max_cyclic_deg.to_radians(),
+                        }),
+                })
+            }
         }
     }
 
@@ -591,7 +615,7 @@ impl Scenario {
         let vz = i.vertical_velocity.unwrap_or(match self.rig.kind {
             RigKind::Free => 0.0,
             RigKind::Pulley => self.rig.rate.unwrap_or(-0.1),
-            RigKind::Thrust => self.rig.descent_rate.unwrap_or(-0.1),
+            RigKind::Thrust => self.rig.descent_rate.unwrap_or(params.thrust.descent_rate),
         });
         let joint_angles = match i.pose {
             // The firmware commands its flight pose through the angle-limit clamp, so the legs

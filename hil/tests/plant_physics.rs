@@ -440,15 +440,21 @@ fn free_fall_is_exact_and_the_accelerometer_reads_zero() {
     assert!(plant.specific_force_body().norm() < 1e-9);
 }
 
-#[test]
-fn thrust_holds_the_descent_rate_then_fades_after_touchdown() {
-    use landing_gear_hil::plant::Thrust;
-    let p = PlantParams::thesis();
-    let rig = Rig::Thrust(Thrust {
+/// Eq. 3.55 with C = 20 N s/m at -0.1 m/s, a 2 s fade, lift at most 1.5 m g, no attitude hold.
+fn thrust_rig() -> Rig {
+    Rig::Thrust(landing_gear_hil::plant::Thrust {
         gain: 20.0,
         descent_rate: -0.1,
         release_time: 2.0,
-    });
+        max_lift_ratio: 1.5,
+        hold: None,
+    })
+}
+
+#[test]
+fn thrust_holds_the_descent_rate_then_fades_after_touchdown() {
+    let p = PlantParams::thesis();
+    let rig = thrust_rig();
     let mut plant = Plant::new(&p, Terrain::flat(0.0), rig, &landing_start(0.5)).unwrap();
     let mut first_contact = None;
     for i in 0..8000 {
@@ -477,6 +483,43 @@ fn thrust_holds_the_descent_rate_then_fades_after_touchdown() {
     assert_eq!(t.thrust, 0.0);
     let total: f64 = t.foot_normal_force.iter().sum();
     assert!((total - plant.total_mass() * p.gravity).abs() < 0.05);
+}
+
+#[test]
+fn thrust_lift_is_bounded_and_the_attitude_hold_has_limited_authority() {
+    use landing_gear_hil::plant::AttitudeHold;
+    let p = PlantParams::thesis();
+    // Falling at 5 m/s the regulator asks for m g + 20 * 4.9 N: the bound keeps it at 1.5 m g.
+    let rig = thrust_rig();
+    let start = InitialState {
+        velocity: Vector3::new(0.0, 0.0, -5.0),
+        ..landing_start(5.0)
+    };
+    let mut plant = Plant::new(&p, Terrain::flat(0.0), rig, &start).unwrap();
+    plant.step(&[[0.0; 2]; 4]);
+    let weight = plant.total_mass() * p.gravity;
+    assert!(
+        (plant.truth().thrust - 1.5 * weight).abs() < 1e-9,
+        "{}",
+        plant.truth().thrust
+    );
+    // The hold's moment: PD inside its authority, saturated at lift x hub x sin(cyclic) beyond.
+    let hold = AttitudeHold {
+        kp: 30.0,
+        kd: 3.0,
+        hub_height: 0.3,
+        max_cyclic_rad: 8f64.to_radians(),
+    };
+    let limit = weight * 0.3 * 8f64.to_radians().sin();
+    let small = hold.moment(0.01, -0.02, &Vector3::zeros(), weight);
+    assert!((small.x + 0.3).abs() < 1e-12 && (small.y - 0.6).abs() < 1e-12 && small.z == 0.0);
+    let big = hold.moment(0.5, -0.5, &Vector3::new(1.0, 0.0, 0.0), weight);
+    assert!((big.x + limit).abs() < 1e-12 && (big.y - limit).abs() < 1e-12);
+    // No lift, no authority.
+    assert_eq!(
+        hold.moment(0.5, 0.5, &Vector3::zeros(), 0.0),
+        Vector3::zeros()
+    );
 }
 
 #[test]

@@ -339,6 +339,12 @@ impl Equations {
         self.q_b += Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z);
     }
 
+    /// Add a pure moment `m` (body coordinates) on the body.
+    #[inline]
+    pub fn add_body_moment(&mut self, m: &Vector3<f64>) {
+        self.q_b += Vector6::new(0.0, 0.0, 0.0, m.x, m.y, m.z);
+    }
+
     /// Add a force `f` (body coordinates) acting on the foot of `leg` at `lk.foot`.
     #[inline]
     pub fn add_foot_force(&mut self, leg: usize, lk: &LegKin, f: &Vector3<f64>) {

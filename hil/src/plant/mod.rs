@@ -41,7 +41,7 @@ pub use params::{
     BodyContactParams, BodyParams, ConfigError, FootContactParams, Integrator, LegParams,
     PlantParams,
 };
-pub use rig::{Pulley, Rig, Thrust};
+pub use rig::{AttitudeHold, Pulley, Rig, Thrust};
 pub use terrain::{Patch, Penetration, Terrain};
 
 /// Contact points of the body box (body frame): a 3 x 3 grid on the bottom face and the four top
@@ -509,7 +509,10 @@ impl Plant {
         self.body_contact = any;
         self.crashed |= any;
         self.max_body_penetration = self.max_body_penetration.max(deepest);
-        if self.rig_state.touchdown_time.is_none() && self.feet.iter().any(|f| f.in_contact) {
+        // The pilot starts lowering the collective at the first ground contact, a foot or the body.
+        if self.rig_state.touchdown_time.is_none()
+            && (any || self.feet.iter().any(|f| f.in_contact))
+        {
             self.rig_state.touchdown_time = Some(s.time);
         }
         if let Rig::Pulley(p) = self.rig {
@@ -539,15 +542,17 @@ impl Plant {
         )
     }
 
-    /// Thrust magnitude along body z (eq. 3.55) at time `time` for CoM vertical velocity `zdot`.
+    /// Thrust magnitude along body z (eq. 3.55) at time `time` for CoM vertical velocity `zdot`,
+    /// within `0..=max_lift_ratio * m g`.
     fn thrust_magnitude(&self, t: &Thrust, time: f64, zdot: f64) -> f64 {
         let scale = match self.rig_state.touchdown_time {
             None => 1.0,
             Some(t0) if t.release_time > 0.0 => (1.0 - (time - t0) / t.release_time).max(0.0),
             Some(_) => 0.0,
         };
-        let lift = t.gain * (t.descent_rate - zdot) + self.model.m_total * self.params.gravity;
-        (scale * lift).max(0.0)
+        let weight = self.model.m_total * self.params.gravity;
+        let lift = t.gain * (t.descent_rate - zdot) + weight;
+        (scale * lift).clamp(0.0, t.max_lift_ratio * weight)
     }
 
     /// Joint torques from the end stops and the extra joint friction.
@@ -630,6 +635,11 @@ impl Plant {
                 let zdot = Self::point_velocity(s, &com, &com_rate).z;
                 thrust = self.thrust_magnitude(&t, s.time, zdot);
                 eq.add_com_force(&self.model, &legs, &com, &(Vector3::z() * thrust));
+                if let Some(hold) = &t.hold {
+                    let (roll, pitch, _) = s.orientation.euler_angles();
+                    let m = hold.moment(roll, pitch, &s.w, thrust);
+                    eq.add_body_moment(&m);
+                }
             }
         }
         let (ub, qdd) = eq.solve()?;

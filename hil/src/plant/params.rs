@@ -153,6 +153,48 @@ pub struct BodyContactParams {
     pub slip_speed: f64,
 }
 
+/// The thesis' thrust rig (eq. 3.55) and the helicopter around it: the defaults of a scenario's
+/// `[rig] kind = "thrust"` (its keys override them). `config/plant/*.toml` give each one's source.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ThrustParams {
+    /// Descent-rate gain C of eq. 3.55 (N s/m).
+    pub gain: f64,
+    /// Desired vertical CoM velocity of eq. 3.55 (m/s, negative descends).
+    pub descent_rate: f64,
+    /// Time over which the pilot fades the lift to zero after the first ground contact (s).
+    pub release_s: f64,
+    /// Upper bound of the lift, as a multiple of the total weight.
+    pub max_lift_ratio: f64,
+    /// Whether the helicopter holds its attitude (cyclic) with limited authority.
+    pub attitude_hold: bool,
+    /// Attitude hold: moment per radian of roll or pitch (N m/rad).
+    pub hold_kp: f64,
+    /// Attitude hold: moment per rad/s of roll or pitch rate (N m s/rad).
+    pub hold_kd: f64,
+    /// Attitude hold authority: the lift's lever above the CoM (rotor head height, m).
+    pub hub_height: f64,
+    /// Attitude hold authority: largest tilt of the lift by the cyclic (deg); the moment is
+    /// bounded by lift x hub_height x sin(this).
+    pub max_cyclic_deg: f64,
+}
+
+impl Default for ThrustParams {
+    fn default() -> Self {
+        Self {
+            gain: 20.0,
+            descent_rate: -0.1,
+            release_s: 4.0,
+            max_lift_ratio: 1.5,
+            attitude_hold: false,
+            hold_kp: 30.0,
+            hold_kd: 3.0,
+            hub_height: 0.3,
+            max_cyclic_deg: 8.0,
+        }
+    }
+}
+
 /// Time integration scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -189,6 +231,9 @@ pub struct PlantParams {
     pub foot_contact: FootContactParams,
     /// Body contact.
     pub body_contact: BodyContactParams,
+    /// Thrust rig defaults (eq. 3.55).
+    #[serde(default)]
+    pub thrust: ThrustParams,
 }
 
 impl PlantParams {
@@ -248,6 +293,7 @@ impl PlantParams {
     fn fallback() -> PlantParams {
         PlantParams {
             name: "thesis-fallback".to_string(),
+            thrust: ThrustParams::default(),
             dt: 0.001,
             integrator: Integrator::Rk4,
             gravity: 9.81,
@@ -339,6 +385,25 @@ impl PlantParams {
         for (field, value) in positive {
             if !(value.is_finite() && value > 0.0) {
                 return Err(invalid(field, "must be finite and > 0"));
+            }
+        }
+        let t = &self.thrust;
+        let thrust_bounded: [(&str, f64, f64, f64); 8] = [
+            ("thrust.gain", t.gain, 0.0, 1e4),
+            ("thrust.descent_rate", t.descent_rate, -5.0, 5.0),
+            ("thrust.release_s", t.release_s, 0.0, 60.0),
+            ("thrust.max_lift_ratio", t.max_lift_ratio, 0.0, 10.0),
+            ("thrust.hold_kp", t.hold_kp, 0.0, 1e3),
+            ("thrust.hold_kd", t.hold_kd, 0.0, 1e3),
+            ("thrust.hub_height", t.hub_height, 0.0, 5.0),
+            ("thrust.max_cyclic_deg", t.max_cyclic_deg, 0.0, 45.0),
+        ];
+        for (field, value, lo, hi) in thrust_bounded {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                return Err(invalid(
+                    field,
+                    "out of its range (see config/plant/thesis.toml)",
+                ));
             }
         }
         let non_negative: [(&str, f64); 19] = [

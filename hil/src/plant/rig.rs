@@ -36,17 +36,47 @@ impl Pulley {
     }
 }
 
-/// The thesis' thrust model, eq. 3.55: f_th = R [C (zdot_d - zdot_cm) + m g] along the body z axis,
-/// applied at the system CoM, with the lift faded out linearly after the first touchdown (the pilot
-/// reducing the lift, section 5.4.1).
+/// The thesis' thrust model, eq. 3.55: f_th = R [0, 0, C (zdot_d - zdot_cm) + m g], along the body
+/// z axis, applied at the system CoM; the lift is bounded to `0..=max_lift_ratio * m g` (so a
+/// tipped or falling body cannot be driven by an ever-growing regulator) and faded out linearly
+/// after the first ground contact (the pilot reducing the lift, section 5.4.1, Fig. 5-5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Thrust {
     /// Descent-rate gain C (N s/m).
     pub gain: f64,
     /// Desired vertical CoM velocity (m/s, negative descends).
     pub descent_rate: f64,
-    /// Time over which the lift fades to zero after the first foot touches down (s).
+    /// Time over which the lift fades to zero after the first ground contact (s).
     pub release_time: f64,
+    /// Upper bound of the lift, multiple of the total weight.
+    pub max_lift_ratio: f64,
+    /// The helicopter's own attitude hold, if any.
+    pub hold: Option<AttitudeHold>,
+}
+
+/// The helicopter holding its attitude level with the cyclic (thesis chapter 8 names a more
+/// realistic helicopter model as future work): a PD moment on roll and pitch, each bounded by
+/// what tilting the lift by `max_cyclic_rad` about a rotor head `hub_height` above the CoM can
+/// give, so the authority fades with the lift.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeHold {
+    /// N m/rad.
+    pub kp: f64,
+    /// N m s/rad.
+    pub kd: f64,
+    /// Lever of the lift above the CoM (m).
+    pub hub_height: f64,
+    /// Largest cyclic tilt of the lift (rad).
+    pub max_cyclic_rad: f64,
+}
+
+impl AttitudeHold {
+    /// Body-frame moment for roll and pitch (rad), body rates `w` (rad/s) and lift `lift` (N).
+    pub fn moment(&self, roll: f64, pitch: f64, w: &Vector3<f64>, lift: f64) -> Vector3<f64> {
+        let limit = lift.max(0.0) * self.hub_height * self.max_cyclic_rad.sin();
+        let axis = |angle: f64, rate: f64| (-self.kp * angle - self.kd * rate).clamp(-limit, limit);
+        Vector3::new(axis(roll, w.x), axis(pitch, w.y), 0.0)
+    }
 }
 
 /// The rig acting on the body.
@@ -78,11 +108,20 @@ impl Rig {
                 }
             }
             Rig::Thrust(t) => {
-                let finite = [t.gain, t.descent_rate, t.release_time]
+                let hold = t
+                    .hold
+                    .map_or([0.0; 4], |h| [h.kp, h.kd, h.hub_height, h.max_cyclic_rad]);
+                let finite = [t.gain, t.descent_rate, t.release_time, t.max_lift_ratio]
                     .iter()
+                    .chain(hold.iter())
                     .all(|v| v.is_finite());
-                if !finite || t.gain < 0.0 || t.release_time < 0.0 {
-                    Err("thrust: values must be finite, gain and release_time >= 0".to_string())
+                if !finite
+                    || t.gain < 0.0
+                    || t.release_time < 0.0
+                    || t.max_lift_ratio < 0.0
+                    || hold.iter().any(|v| *v < 0.0)
+                {
+                    Err("thrust: values must be finite and >= 0 (descent_rate: finite)".to_string())
                 } else {
                     Ok(())
                 }
