@@ -4,7 +4,8 @@
 //!
 //! Except where the ptys themselves are not reproducible: the daemon's lockstep waits are bounded
 //! in wall time, so on a loaded machine a pty landing may count a telemetry timeout and take a
-//! different frame (such a pty run is repeated, up to three times); and over the single link the
+//! different frame (such a pty run is repeated, up to three times) or resend a heartbeat (only
+//! the count of heartbeats sent differs); and over the single link the
 //! demultiplexer's chunking depends on how the kernel delivers bytes, so two pty runs of one seed
 //! differ. The memory wire has neither: its lockstep runs on a paused clock (virtual time), so it
 //! is reproducible run to run, on a faulty wire too and however loaded the machine is.
@@ -67,10 +68,20 @@ fn assert_same(scenario: &str, law: AttitudeLaw, seed: u64) {
         }
         ptys = landing(scenario, law, seed, false, Wire::Ptys);
     }
+    // Over ptys a heartbeat that got no byte back within three 2 ms slices is sent again (the
+    // board ignores the copy): on a loaded machine that adds to `sent` and changes nothing else.
+    assert!(
+        ptys.health.telemetry.sent >= memory.health.telemetry.sent,
+        "ptys:\n{}\nmemory:\n{}",
+        ptys.to_text(),
+        memory.to_text()
+    );
+    let resent = ptys.health.telemetry.sent - memory.health.telemetry.sent;
+    ptys.health.telemetry.sent = memory.health.telemetry.sent;
     assert_eq!(
         ptys,
         memory,
-        "ptys:\n{}\nmemory:\n{}",
+        "({resent} heartbeats resent over ptys)\nptys:\n{}\nmemory:\n{}",
         ptys.to_text(),
         memory.to_text()
     );
