@@ -87,7 +87,8 @@ fn transitions(seen: &serde_json::Value) -> Vec<(u64, f64)> {
         .collect()
 }
 
-/// The first landing's transitions against the summary's first touchdown and lock.
+/// The landing's transitions (since the last reset) against the summary's first touchdown and
+/// lock.
 fn check_first_landing(seen: &serde_json::Value, summary: &serde_json::Value) -> Vec<(u64, f64)> {
     let cycle_s = 1.0 / summary["rate_hz"].as_f64().unwrap();
     let hb = &seen["heartbeat"];
@@ -109,8 +110,21 @@ fn check_first_landing(seen: &serde_json::Value, summary: &serde_json::Value) ->
         .iter()
         .filter_map(serde_json::Value::as_f64)
         .fold(f64::INFINITY, f64::min);
-    let lock = summary["lock_s"].as_f64().unwrap();
-    let (landing_at, on_ground_at) = (tr[1].1, tr[2].1);
+    let lock = summary["lock_s"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no lock in the summary: {summary}\n{tr:?}"));
+    // The summary describes the landing since the last reset (a gear-up clears its touchdowns
+    // and lock): compare with the transitions after the last IN_AIR.
+    let since = tr.iter().rposition(|t| t.0 == IN_AIR).unwrap();
+    let after = &tr[since..];
+    let at = |state: u64| {
+        after
+            .iter()
+            .find(|t| t.0 == state)
+            .map(|t| t.1)
+            .unwrap_or_else(|| panic!("no state {state} after the last IN_AIR: {tr:?}"))
+    };
+    let (landing_at, on_ground_at) = (at(LANDING), at(ON_GROUND));
     eprintln!(
         "LANDING at {landing_at:.3} s (first touchdown {first_td:.3} s), ON_GROUND at \
          {on_ground_at:.3} s (lock {lock:.3} s), cycle {cycle_s:.3} s"
@@ -143,7 +157,10 @@ fn realtime_landing_is_told_to_the_autopilot_and_gear_up_resets_it() {
     if !pymavlink_ready() {
         return;
     }
-    let (seen, summary) = land_with_autopilot(&["--realtime"], true);
+    // On flat ground: a gear-up while standing resets the landing, and the gear lands again
+    // where it stands (on slope20 the reset's flight pose tilts the standing body past what the
+    // legs recover within the run).
+    let (seen, summary) = land_with_autopilot(&["--realtime", "--scenario", "flat"], true);
     let tr = check_first_landing(&seen, &summary);
     // Gear up after the lock: accepted, a reset, and the gear (still on the ground) lands again.
     assert_eq!(
