@@ -547,6 +547,16 @@ fn table() -> Vec<Case> {
             2,
             "--record <FILE.mcap>",
         ),
+        // How long the landing runs on after the lock, and what the legs hold there.
+        case("land", "land --after-lock 61", 2, "outside 0..=60 seconds"),
+        case("land", "land --after-lock nan", 2, "outside 0..=60 seconds"),
+        case("land", "land --after-lock -1", 2, "unexpected argument"),
+        case(
+            "land",
+            "land --lock maybe",
+            2,
+            "possible values: present, goals",
+        ),
     ]);
 
     // run: configuration and usage before any port is opened; then the ports.
