@@ -32,10 +32,7 @@ pub fn land_memory(
     }
     .plan()
     .expect("plan");
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let rt = landing_gear::land::memory_runtime(plan.options.realtime).expect("runtime");
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     rt.block_on(landing_gear::land::land_with(&plan, observer, &stop_rx))
         .expect("landing ran")
