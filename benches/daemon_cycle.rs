@@ -4,6 +4,10 @@
 //!
 //! Reported as time per cycle; cycles per second = 1 / that. The physical ceiling for 8 goals and
 //! 8 reads at 1 Mbps with Return Delay Time 0 is about 625 Hz (1.6 ms of wire time per cycle).
+//!
+//! The last two cases put the USB adapter's latency timer between the bus and the daemon (the
+//! simulator's `--usb-latency-ms`, FTDI as in the U2D2) at the factory Return Delay Time: 16 ms
+//! (the Linux default) and 1 ms (after `landing-gear latency --fix`), the loop rate a laptop gets.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a bench stops on a broken set-up
 use std::sync::Arc;
@@ -19,7 +23,7 @@ use landing_gear_hil::scenario::Scenario;
 use landing_gear_hil::serve::{start_memory, ServeConfig};
 use landing_gear_protocol::link::{Arrangement, Pacing};
 
-fn bench_cycle(c: &mut Criterion, return_delay_us: u32) {
+fn bench_cycle(c: &mut Criterion, return_delay_us: u32, usb_latency_ms: Option<u32>) {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -32,12 +36,19 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32) {
         time_scale: 1.0,
         bus_timing: true,
         bus_baud: 1_000_000,
+        usb_latency_ms,
         ..ServeConfig::default()
     };
     let (sim, host) = start_memory(board, &serve).expect("simulator");
     let mut config =
         DaemonConfig::from_toml_str(DEFAULT_SIM_CONFIG, "config/sim.toml").expect("config");
     config.bus.read_budget_us = 20_000;
+    if let Some(ms) = usb_latency_ms {
+        // Every reply may wait a whole timer period: time-outs and the read budget must allow it
+        // (config/prototype.toml says the same for a port whose latency cannot be lowered).
+        config.bus.timeout_padding_us = 2 * ms * 1_000 + 3_000;
+        config.bus.read_budget_us = 8 * (ms * 1_000 + 1_000) + 20_000;
+    }
     // The same wire work per cycle as the firmware's loop: one goal SYNC_WRITE, eight reads.
     config.bus.repeat_goals = false;
     let health = Arc::new(LinkHealth::new());
@@ -69,16 +80,19 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32) {
         tokio::time::sleep(Duration::from_millis(100)).await;
     });
     let mut observer = NoObserver;
+    let usb = usb_latency_ms.map_or(String::new(), |ms| format!(", USB latency timer {ms} ms"));
     c.bench_function(
-        &format!("daemon cycle, bus timing, return delay {return_delay_us} us"),
+        &format!("daemon cycle, bus timing, return delay {return_delay_us} us{usb}"),
         |b| b.iter(|| rt.block_on(daemon.cycle(&mut observer)).expect("cycle")),
     );
     drop(sim);
 }
 
 fn cycles(c: &mut Criterion) {
-    bench_cycle(c, 500);
-    bench_cycle(c, 0);
+    bench_cycle(c, 500, None);
+    bench_cycle(c, 0, None);
+    bench_cycle(c, 500, Some(16));
+    bench_cycle(c, 500, Some(1));
 }
 
 criterion_group! {

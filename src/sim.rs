@@ -87,6 +87,12 @@ pub struct SimArgs {
     #[arg(long, value_name = "BAUD", default_value_t = 1_000_000,
           value_parser = crate::bench::parse::parse_baud)]
     pub baud: u32,
+    /// With --bus-timing: model the USB serial adapter's latency timer (FTDI, as in the U2D2),
+    /// 1..=255 ms: a short reply waits until the timer expires. 16 is the Linux driver's default,
+    /// 1 what `landing-gear latency --fix` sets; without it replies reach the host at once.
+    #[arg(long, value_name = "MS", requires = "bus_timing",
+          value_parser = clap::value_parser!(u32).range(1..=255))]
+    pub usb_latency_ms: Option<u32>,
     /// Simulated seconds to run, 0..=86400 (default: the scenario's [run] duration_s; 0 = until
     /// interrupted).
     #[arg(long, value_name = "SECONDS", allow_hyphen_values = true,
@@ -197,6 +203,7 @@ impl SimArgs {
         }
         serve.bus_timing = pacing == Pacing::Realtime && self.bus_timing;
         serve.bus_baud = self.baud;
+        serve.usb_latency_ms = self.usb_latency_ms.filter(|_| serve.bus_timing);
         if self.baud == 0 {
             return Err(SimError::Usage("--baud must be positive".to_owned()));
         }

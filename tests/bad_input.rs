@@ -610,6 +610,25 @@ fn table() -> Vec<Case> {
             "not in the AX-18A's Baud Rate table",
         ),
         case("sim", "sim --baud abc", 2, "not a baud rate"),
+        case(
+            "sim",
+            "sim --bus-timing --usb-latency-ms 0",
+            2,
+            "not in 1..=255",
+        ),
+        case(
+            "sim",
+            "sim --bus-timing --usb-latency-ms 256",
+            2,
+            "not in 1..=255",
+        ),
+        case(
+            "sim",
+            "sim --bus-timing --usb-latency-ms soon",
+            2,
+            "invalid digit",
+        ),
+        case("sim", "sim --usb-latency-ms 16", 2, "--bus-timing"),
         case("sim", "sim --scenario moon", 2, "moon"),
         case(
             "sim",

@@ -197,6 +197,64 @@ fn bus_timing_delays_replies_by_transfer_time_and_return_delay() {
     assert!(untimed < min, "untimed reply took {untimed:?}");
 }
 
+/// Time for `n` requests, each written once the reply to the one before is in.
+fn sequential_round_trips(config: &ServeConfig, n: usize) -> Duration {
+    let (_sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Split), config).unwrap();
+    let bus = host.bus.as_mut().unwrap();
+    let t0 = Instant::now();
+    for _ in 0..n {
+        bus.write_all(&[0xFF, 0xFF, 0x01, 0x02]).unwrap();
+        read_exact(bus, REQUEST_LEN);
+    }
+    t0.elapsed()
+}
+
+#[test]
+fn a_usb_latency_timer_holds_each_short_reply_until_it_expires() {
+    // FTDI latency timer: a short reply waits for the next expiry, and the timer restarts at
+    // each flush, so a master that waits for every reply pays a whole period per request after
+    // the first: 5 requests take at least 4 periods (one-sided: load only adds time).
+    for ms in [16u32, 2] {
+        let took = sequential_round_trips(
+            &ServeConfig {
+                bus_timing: true,
+                usb_latency_ms: Some(ms),
+                ..ServeConfig::default()
+            },
+            5,
+        );
+        let min = Duration::from_millis(4 * u64::from(ms));
+        assert!(
+            took >= min,
+            "{ms} ms timer: 5 round trips in {took:?} < {min:?}"
+        );
+    }
+    // Bus timing alone at 1 Mbps: 5 round trips of 8 bytes each way need well under 16 ms.
+    let plain = sequential_round_trips(
+        &ServeConfig {
+            bus_timing: true,
+            ..ServeConfig::default()
+        },
+        5,
+    );
+    assert!(plain >= Duration::from_micros(5 * 80), "{plain:?}");
+}
+
+#[test]
+fn a_usb_latency_timer_outside_what_the_chip_accepts_is_refused() {
+    for ms in [0u32, 256, 10_000] {
+        let config = ServeConfig {
+            bus_timing: true,
+            usb_latency_ms: Some(ms),
+            ..ServeConfig::default()
+        };
+        assert!(
+            start_memory(ScriptBoard::new(Arrangement::Split), &config).is_err(),
+            "{ms} ms accepted"
+        );
+    }
+}
+
 #[test]
 fn bus_timing_is_off_in_lockstep() {
     let untimed = round_trip(&ServeConfig {

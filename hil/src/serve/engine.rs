@@ -17,6 +17,7 @@ use crate::faults::{
 
 use landing_gear_protocol::link::{Arrangement, Pacing};
 
+use super::usb::UsbLatencyTimer;
 use super::wire::{Channel, Wire};
 use super::{lock_board, LinkCounters, ServeConfig, ServeError, ServedBoard, SimExit};
 
@@ -72,6 +73,8 @@ pub(crate) struct Engine<B: ServedBoard, W: Wire> {
     bus: Option<LinkPath>,
     /// Wall-clock µs until which the simulated bus is busy (bus timing only).
     bus_free_us: u64,
+    /// The USB adapter's latency timer on what the bus sends the host (bus timing only).
+    usb: Option<UsbLatencyTimer>,
     schedule: BoardFaultSchedule,
     /// Fault `port_loss` not applied yet: the link and the simulated time (µs) it goes at.
     port_loss: Option<(Channel, u64)>,
@@ -131,6 +134,10 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             host: path(0),
             bus,
             bus_free_us: 0,
+            usb: config
+                .usb_latency_ms
+                .filter(|_| config.bus_timing && config.pacing == Pacing::Realtime)
+                .map(|ms| UsbLatencyTimer::new(ms, 0)),
             schedule: BoardFaultSchedule::new(&config.faults),
             port_loss,
             last_pace_warning_us: None,
@@ -365,8 +372,12 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             if ch == Channel::Bus {
                 if self.echo {
                     // A half-duplex adapter hears its own transmission first.
+                    let at = match &mut self.usb {
+                        Some(usb) => usb.deliver_at(now, n),
+                        None => now,
+                    };
                     if let Some(bus) = &mut self.bus {
-                        bus.outbound.send(now, &self.rx[..n]);
+                        bus.outbound.send(at, &self.rx[..n]);
                     }
                 }
                 if self.bus_timing {
@@ -410,7 +421,11 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
                     + u64::from(delay.unwrap_or(0))
                     + self.transfer_us(self.tx.len());
                 self.bus_free_us = done;
-                done
+                // Then the adapter holds it until its latency timer expires.
+                match &mut self.usb {
+                    Some(usb) => usb.deliver_at(done, self.tx.len()),
+                    None => done,
+                }
             } else {
                 now
             };

@@ -30,6 +30,7 @@
 mod engine;
 mod memory;
 mod pty;
+pub mod usb;
 mod virtual_board;
 mod wire;
 
@@ -102,6 +103,10 @@ pub struct ServeConfig {
     pub bus_timing: bool,
     /// Bus baud rate used for bus timing (the AX-18A default is 1 Mbps).
     pub bus_baud: u32,
+    /// Bus timing only: the latency timer (ms, 1..=255) of a USB serial adapter (FTDI) between
+    /// the bus and the host, which holds short replies back until it expires ([`usb`]); `None`:
+    /// the replies reach the host as they leave the servo.
+    pub usb_latency_ms: Option<u32>,
     /// Faults to inject.
     pub faults: FaultConfig,
     /// Seed of the fault random streams (see [`FaultConfig::effective_seed`]).
@@ -117,6 +122,7 @@ impl Default for ServeConfig {
             time_scale: 1.0,
             bus_timing: false,
             bus_baud: 1_000_000,
+            usb_latency_ms: None,
             faults: FaultConfig::default(),
             fault_seed: 0,
             end_us: None,
@@ -138,6 +144,14 @@ impl ServeConfig {
             {
                 return Err(ServeError::Config(format!(
                     "time scale {time_scale} is outside {MIN_TIME_SCALE}..={MAX_TIME_SCALE}"
+                )));
+            }
+        }
+        if let Some(ms) = self.usb_latency_ms {
+            if !(1..=usb::MAX_USB_LATENCY_MS).contains(&ms) {
+                return Err(ServeError::Config(format!(
+                    "USB latency timer {ms} ms is outside 1..={}",
+                    usb::MAX_USB_LATENCY_MS
                 )));
             }
         }
