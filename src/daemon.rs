@@ -239,6 +239,11 @@ pub trait Observer {
     fn take_landing_reset(&mut self) -> bool {
         false
     }
+    /// The live view's drop counters when this observer is (or holds) the live view, so the
+    /// recorder beside it can put them on `/health`.
+    fn live_counters(&self) -> Option<crate::live::LiveCounters> {
+        None
+    }
 }
 
 /// An observer that ignores everything.

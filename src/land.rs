@@ -243,7 +243,8 @@ pub struct LandSummary {
     pub wire_goals: [(u64, u16, u16); 8],
     /// Of those writes, how many each servo refused (outside its EEPROM angle limits).
     pub wire_goals_refused: [u64; 8],
-    /// `--live`: records published to and dropped before the live server (absent without it).
+    /// `--live`: records published to and dropped before the live server, and messages dropped
+    /// for slow clients, in total and per client (absent without it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<crate::live::LiveStats>,
     /// One line: what happened (locked; not locked and why).
@@ -413,9 +414,23 @@ impl LandSummary {
         if let Some(l) = &self.live {
             let _ = writeln!(
                 s,
-                "  live view      {} records published, {} dropped (publisher queue full)",
-                l.published, l.dropped
+                "  live view      {} records published, {} dropped (publisher queue full), {} messages dropped for slow clients",
+                l.published, l.dropped, l.client_dropped
             );
+            for c in &l.clients {
+                let _ = writeln!(
+                    s,
+                    "    client {}  {} frames sent, {} messages dropped{}",
+                    c.addr,
+                    c.sent,
+                    c.dropped,
+                    if c.disconnected_slow {
+                        " (disconnected: control backlog full)"
+                    } else {
+                        ""
+                    }
+                );
+            }
         }
         let _ = writeln!(
             s,

@@ -38,6 +38,12 @@ impl<A: Observer + ?Sized, B: Observer + ?Sized> Observer for Tee<'_, '_, A, B> 
         let b = self.second.take_landing_reset();
         a || b
     }
+
+    fn live_counters(&self) -> Option<crate::live::LiveCounters> {
+        self.first
+            .live_counters()
+            .or_else(|| self.second.live_counters())
+    }
 }
 
 impl<A: LandObserver + ?Sized, B: Observer + ?Sized> LandObserver for Tee<'_, '_, A, B> {

@@ -220,6 +220,9 @@ pub async fn run(args: RunArgs) -> Result<RunOutcome, RunError> {
             l.addr()
         );
     }
+    if let (Some(r), Some(l)) = (recorder.as_mut(), live.as_ref()) {
+        r.watch_live(Some(l.counters()));
+    }
     let driven = drive_session(
         &args,
         cfg,

@@ -16,7 +16,8 @@
 //! The single-link arrangement prints `single: PATH` (and `single-link: LINK`) instead of the
 //! `bus`/`telemetry` lines. With `--live [ADDR]` it serves its ground truth to Foxglove
 //! (`src/live/`), prints `live: ws://HOST:PORT` before `ready`, and `live-published: N` and
-//! `live-dropped: N` before `end:`.
+//! `live-dropped: N` (before the server) and `live-client-dropped: N` (for slow clients) before
+//! `end:`.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -311,6 +312,7 @@ pub fn run_sim_with(
         let stats = l.finish();
         writeln!(out, "live-published: {}", stats.published)
             .and_then(|()| writeln!(out, "live-dropped: {}", stats.dropped))
+            .and_then(|()| writeln!(out, "live-client-dropped: {}", stats.client_dropped))
             .map_err(SimError::Output)?;
     }
     writeln!(out, "end: {how}")

@@ -7,7 +7,12 @@
 //! `/scene` message decodes with its advertised protobuf descriptors (`protobuf`) and has the
 //! scene's structure (each force arrow starts at its foot as `/tf` puts it, the terrain is
 //! there). At the same time a second client reads slowly: the server drops for it, while the
-//! first still gets its 90 % and the daemon's publisher drops nothing (the summary counts).
+//! first still gets its 90 % and the daemon's publisher drops nothing; the summary counts the
+//! messages dropped for the slow client, per client and in total.
+//!
+//! `run --live` against the simulator on ptys (as `tests/run_against_sim.rs`): a client
+//! receives the attitude channel `/estimate` (at least 90 % of the cycles while subscribed),
+//! `/tf` and `/scene`, all validating, until SIGTERM ends the run.
 //!
 //! `sim --live`: a client receives the simulator's ground truth, `/tf` and `/scene` (with the
 //! scenario's steps), all validating.
@@ -159,6 +164,16 @@ fn a_foxglove_client_watches_a_realtime_landing() {
         summary["live"]["published"].as_u64().unwrap() >= cycles,
         "{summary}"
     );
+    // Its losses are counted: per client (two clients) and in total.
+    let clients = summary["live"]["clients"].as_array().unwrap();
+    assert_eq!(clients.len(), 2, "{summary}");
+    let per_client: u64 = clients
+        .iter()
+        .map(|c| c["dropped"].as_u64().unwrap())
+        .sum();
+    let total = summary["live"]["client_dropped"].as_u64().unwrap();
+    assert!(total > 0, "nothing counted for the slow client: {summary}");
+    assert_eq!(per_client, total, "{summary}");
     // The layout: a 3D panel beside the four plots and the stage strip, every path streamed.
     assert_eq!(
         seen["layout_panels"],
@@ -248,4 +263,111 @@ fn sim_refuses_a_remote_live_address_without_the_flag() {
         "{}",
         String::from_utf8_lossy(&out.stdout)
     );
+}
+
+#[test]
+fn a_foxglove_client_watches_run_against_the_simulator() {
+    use landing_gear_hil::board::VirtualBoard;
+    use landing_gear_hil::scenario::Scenario;
+    use landing_gear_hil::serve::{start_pty, PtyLinks, ServeConfig};
+    use landing_gear_protocol::link::{Arrangement, Pacing};
+    use std::time::{Duration, Instant};
+
+    if !python_ready("live_foxglove") {
+        return;
+    }
+    let scenario = Scenario::builtin("flat").unwrap();
+    let board = VirtualBoard::new(&scenario, Arrangement::Split, 1).unwrap();
+    let cfg = ServeConfig {
+        pacing: Pacing::Realtime,
+        time_scale: 1.0,
+        bus_timing: true,
+        ..ServeConfig::default()
+    };
+    let sim = start_pty(board, &cfg, &PtyLinks::default()).unwrap();
+    let bus = sim.ports().bus.as_ref().unwrap().open_path().to_owned();
+    let tel = sim
+        .ports()
+        .telemetry
+        .as_ref()
+        .unwrap()
+        .open_path()
+        .to_owned();
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.toml");
+    let mut run = Command::new(env!("CARGO_BIN_EXE_landing-gear"))
+        .args(["run", "--config", config, "--live", "127.0.0.1:0", "--bus"])
+        .arg(&bus)
+        .arg("--telemetry")
+        .arg(&tel)
+        .env("LANDING_GEAR_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = BufReader::new(run.stderr.take().unwrap());
+    let mut said = String::new();
+    let url = loop {
+        let mut line = String::new();
+        assert!(
+            stderr.read_line(&mut line).unwrap() > 0,
+            "run ended without a live address: {said}"
+        );
+        said.push_str(&line);
+        if let Some(u) = line.trim().strip_prefix("landing-gear: live view at ") {
+            break u.to_owned();
+        }
+    };
+    let drain = std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = stderr.read_to_string(&mut rest);
+        rest
+    });
+    let c = client(&url, &[]);
+    // As in run_against_sim: all four feet down, then the second of level contact to lock.
+    let start = Instant::now();
+    let mut down = false;
+    while start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(200));
+        assert!(run.try_wait().unwrap().is_none(), "run exited early");
+        let truth = sim.truth();
+        if truth.foot_normal_force.iter().all(|f| *f > 1.0) && truth.rope_tension == 0.0 {
+            std::thread::sleep(Duration::from_millis(2500));
+            down = true;
+            break;
+        }
+    }
+    assert!(down, "the gear did not come down on all four feet");
+    // SAFETY: kill(2) on our own child's pid has no memory-safety preconditions.
+    let rc = unsafe { libc::kill(run.id() as libc::pid_t, libc::SIGTERM) };
+    assert_eq!(rc, 0);
+    let status = run.wait().unwrap();
+    let log = drain.join().unwrap();
+    assert!(status.success(), "exit {status:?}\n{said}{log}");
+    let seen = client_result(c);
+    let estimates = count(&seen, "/estimate");
+    let first = seen["estimate_first_board_us"].as_f64().unwrap();
+    let last = seen["estimate_last_board_us"].as_f64().unwrap();
+    // config/sim.toml: 20 Hz.
+    let span_cycles = ((last - first) * 1e-6 * 20.0).round() + 1.0;
+    let share = estimates as f64 / span_cycles;
+    eprintln!(
+        "run --live: /estimate {estimates} messages over {span_cycles} cycles while subscribed \
+         ({:.1} %); counts {}",
+        100.0 * share,
+        seen["counts"]
+    );
+    assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
+    assert!(seen.get("timed_out").is_none(), "{seen}");
+    assert!(share >= 0.9, "/estimate {estimates} of {span_cycles} cycles\n{seen}");
+    for topic in ["/tf", "/scene", "/present", "/goals", "/events", "/panel"] {
+        assert!(count(&seen, topic) > 0, "{topic} never arrived: {seen}");
+    }
+    // On hardware the terrain is not known: no ground in the scene.
+    assert_eq!(
+        seen["scene_ids"],
+        serde_json::json!(["body", "forces", "legs"]),
+        "{seen}"
+    );
+    assert!(log.contains("Locked"), "no lock event in the log\n{log}");
+    assert!(log.contains("live view closed"), "{log}");
 }

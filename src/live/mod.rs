@@ -16,10 +16,15 @@
 //!
 //! The cycle never waits on the server: the observer copies what it needs into a fixed-size
 //! record and offers it to a bounded queue ([`QUEUE`]); a full queue drops the record and
-//! counts it ([`LiveStats::dropped`]). A publisher thread encodes and logs; the SDK's server runs
-//! on its own runtime, and a client that falls behind loses its oldest queued messages (the
-//! SDK's per-client backlog, [`CLIENT_BACKLOG`] messages) rather than slowing anyone.
+//! counts it ([`LiveStats::dropped`]). A publisher thread encodes and logs to the SDK's server;
+//! the server and a relay in front of it ([`relay`]) run on a runtime of their own, on their own
+//! threads. The relay gives each client a queue of [`CLIENT_BACKLOG`] data messages: a client
+//! that falls behind has new messages dropped, counted per client and in total
+//! ([`LiveStats::client_dropped`], [`LiveStats::clients`]), and reported at the default log
+//! level (at most once a second per client, with the count) rather than slowing anyone. The
+//! SDK itself counts nothing it drops (see [`relay`]), which is why the relay exists.
 
+pub mod relay;
 mod scene;
 
 use std::net::{SocketAddr, ToSocketAddrs};
@@ -43,9 +48,10 @@ pub use scene::{BodyShape, SceneSetup, StepPatch, TerrainView, PROTOTYPE_BODY};
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// Records the publisher may have queued before new ones are dropped.
 pub const QUEUE: usize = 256;
-/// Messages the SDK queues per client before it drops that client's oldest: about 2 s of the
-/// daemon's channels at 20 Hz, so a client that falls behind sees fresh data, not a backlog.
-pub const CLIENT_BACKLOG: usize = 256;
+pub use relay::{ClientStats, CLIENT_BACKLOG};
+/// Messages the SDK queues for the relay's connection: the relay reads it as fast as it comes,
+/// so this only has to absorb a burst while the relay's thread is not scheduled.
+pub const SDK_BACKLOG: usize = 4096;
 
 /// The `--live` flags of `run`, `land` and `sim`.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -86,6 +92,15 @@ pub enum LiveError {
     /// A thread could not be started.
     #[error("--live: cannot start a thread: {0}")]
     Thread(#[source] std::io::Error),
+    /// The address could not be listened on (in use, not ours).
+    #[error("--live {addr}: cannot listen: {source}")]
+    Listen {
+        /// Where.
+        addr: SocketAddr,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 impl LiveError {
@@ -93,7 +108,7 @@ impl LiveError {
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::BadAddress { .. } | Self::Remote { .. } => 2,
-            Self::Sdk(_) | Self::Thread(_) => 3,
+            Self::Sdk(_) | Self::Thread(_) | Self::Listen { .. } => 3,
         }
     }
 }
@@ -121,12 +136,37 @@ pub fn parse_addr(address: &str, allow_remote: bool) -> Result<SocketAddr, LiveE
 }
 
 /// What the live view did, for the summary and the end-of-run log line.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct LiveStats {
     /// Records (cycles, events, ground-truth samples) published.
     pub published: u64,
     /// Records dropped because the publisher's queue was full (the cycle never waits).
     pub dropped: u64,
+    /// Messages dropped for clients that fell behind, all clients together (each client's
+    /// queue of [`CLIENT_BACKLOG`] data messages was full).
+    pub client_dropped: u64,
+    /// Per client (the first [`relay::CLIENT_HISTORY`] to connect): frames sent, messages
+    /// dropped.
+    pub clients: Vec<ClientStats>,
+}
+
+/// The live view's drop counts as the recorder reads them every cycle (two atomic loads).
+#[derive(Debug, Clone)]
+pub struct LiveCounters {
+    counters: Arc<Counters>,
+    relay: Arc<relay::RelayCounters>,
+}
+
+impl LiveCounters {
+    /// Records dropped before the server (publisher queue full) so far.
+    pub fn dropped(&self) -> u64 {
+        self.counters.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Messages dropped for slow clients so far, all clients together.
+    pub fn client_dropped(&self) -> u64 {
+        self.relay.dropped.load(Ordering::Relaxed)
+    }
 }
 
 /// What feeds the server.
@@ -225,10 +265,10 @@ struct Counters {
 pub struct LiveServer {
     tx: Option<SyncSender<Rec>>,
     counters: Arc<Counters>,
+    relay: Arc<relay::RelayCounters>,
     publisher: Option<JoinHandle<()>>,
-    server: Option<foxglove::WebSocketServerHandle>,
     server_thread: Option<JoinHandle<()>>,
-    stop_server: Option<std::sync::mpsc::Sender<()>>,
+    stop_server: Option<tokio::sync::oneshot::Sender<()>>,
     present: [u16; 8],
     addr: SocketAddr,
 }
@@ -305,31 +345,22 @@ impl LiveServer {
             tf: ctx.channel_builder("/tf").build(),
             scene: ctx.channel_builder("/scene").build(),
         };
-        // The SDK's own runtime on its own thread: the server's tasks never run on the daemon's
-        // workers, and start_blocking may not be called from an async context.
+        // The SDK's server and the relay on a runtime of their own, owned by a thread of their
+        // own: their tasks never run on the daemon's workers, and they stop with the thread.
+        let relay_counters = Arc::new(relay::RelayCounters::default());
         let (handle_tx, handle_rx) = std::sync::mpsc::channel();
-        let (stop_tx, stop_rx) = std::sync::mpsc::channel::<()>();
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
         let server_ctx = ctx.clone();
+        let served = relay_counters.clone();
         let server_thread = std::thread::Builder::new()
             .name("live-server".into())
-            .spawn(move || {
-                let started = server_ctx
-                    .websocket_server()
-                    .name("landing-gear")
-                    .bind(addr.ip().to_string(), addr.port())
-                    .message_backlog_size(CLIENT_BACKLOG)
-                    .start_blocking();
-                let _ = handle_tx.send(started);
-                // Keep the thread (and so the runtime's owner) until told to stop.
-                let _ = stop_rx.recv();
-            })
+            .spawn(move || serve(addr, &server_ctx, served, &handle_tx, stop_rx))
             .map_err(LiveError::Thread)?;
-        let server = match handle_rx.recv() {
-            Ok(Ok(h)) => h,
+        let bound = match handle_rx.recv() {
+            Ok(Ok(bound)) => bound,
             Ok(Err(e)) => {
-                let _ = stop_tx.send(());
                 let _ = server_thread.join();
-                return Err(LiveError::Sdk(e));
+                return Err(e);
             }
             Err(_) => {
                 let _ = server_thread.join();
@@ -338,7 +369,6 @@ impl LiveServer {
                 )));
             }
         };
-        let bound = SocketAddr::new(addr.ip(), server.port());
         let counters = Arc::new(Counters::default());
         let (tx, rx) = sync_channel::<Rec>(QUEUE);
         let publisher = {
@@ -352,8 +382,8 @@ impl LiveServer {
         Ok(Self {
             tx: Some(tx),
             counters,
+            relay: relay_counters,
             publisher: Some(publisher),
-            server: Some(server),
             server_thread: Some(server_thread),
             stop_server: Some(stop_tx),
             present: [0; 8],
@@ -371,6 +401,16 @@ impl LiveServer {
         LiveStats {
             published: self.counters.published.load(Ordering::Relaxed),
             dropped: self.counters.dropped.load(Ordering::Relaxed),
+            client_dropped: self.relay.dropped.load(Ordering::Relaxed),
+            clients: self.relay.clients(),
+        }
+    }
+
+    /// The drop counters, for the recorder's `/health`.
+    pub fn counters(&self) -> LiveCounters {
+        LiveCounters {
+            counters: self.counters.clone(),
+            relay: self.relay.clone(),
         }
     }
 
@@ -382,10 +422,6 @@ impl LiveServer {
         if let Some(p) = self.publisher.take() {
             let _ = p.join();
         }
-        if let Some(s) = self.server.take() {
-            // The shutdown handle only waits; dropping it lets the runtime finish on its own.
-            drop(s.stop());
-        }
         if let Some(stop) = self.stop_server.take() {
             let _ = stop.send(());
         }
@@ -393,14 +429,22 @@ impl LiveServer {
             let _ = t.join();
         }
         let stats = self.stats();
-        if stats.dropped > 0 {
+        if stats.dropped > 0 || stats.client_dropped > 0 {
             tracing::warn!(
                 published = stats.published,
                 dropped = stats.dropped,
-                "live view fell behind: records dropped"
+                client_dropped = stats.client_dropped,
+                clients = stats.clients.len(),
+                "live view closed; records dropped before the server (dropped) or for slow clients (client_dropped)"
             );
         } else {
-            tracing::info!(published = stats.published, dropped = 0, "live view closed");
+            tracing::info!(
+                published = stats.published,
+                dropped = 0,
+                client_dropped = 0,
+                clients = stats.clients.len(),
+                "live view closed"
+            );
         }
         stats
     }
@@ -453,6 +497,79 @@ impl Observer for LiveServer {
     fn on_event(&mut self, host_time: Duration, board_time_us: Option<u64>, event: &DaemonEvent) {
         self.offer(Rec::Event(host_time, board_time_us, *event));
     }
+
+    fn live_counters(&self) -> Option<LiveCounters> {
+        Some(self.counters())
+    }
+}
+
+/// The live-server thread: binds the relay at `addr` and the SDK's server on a loopback port,
+/// says where (or why not) on `started`, and serves until `stop`; then lets the SDK close its
+/// clients and gives the relay a moment to pass that on.
+fn serve(
+    addr: SocketAddr,
+    ctx: &Arc<Context>,
+    counters: Arc<relay::RelayCounters>,
+    started: &std::sync::mpsc::Sender<Result<SocketAddr, LiveError>>,
+    stop: tokio::sync::oneshot::Receiver<()>,
+) {
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("live-io")
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            let _ = started.send(Err(LiveError::Thread(e)));
+            return;
+        }
+    };
+    let listener = match rt.block_on(async { relay::bind(addr) }) {
+        Ok(l) => l,
+        Err(source) => {
+            let _ = started.send(Err(LiveError::Listen { addr, source }));
+            return;
+        }
+    };
+    let bound = listener.local_addr().unwrap_or(addr);
+    // The SDK's server listens on loopback only: the relay is the one door.
+    let loopback: std::net::IpAddr = if addr.is_ipv4() {
+        std::net::Ipv4Addr::LOCALHOST.into()
+    } else {
+        std::net::Ipv6Addr::LOCALHOST.into()
+    };
+    let server = match rt.block_on(
+        ctx.websocket_server()
+            .name("landing-gear")
+            .bind(loopback.to_string(), 0)
+            .message_backlog_size(SDK_BACKLOG)
+            .tokio_runtime(rt.handle())
+            .start(),
+    ) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = started.send(Err(LiveError::Sdk(e)));
+            return;
+        }
+    };
+    let upstream = SocketAddr::new(loopback, server.port());
+    let relay_task = rt.spawn(relay::serve(listener, upstream, counters.clone()));
+    let _ = started.send(Ok(bound));
+    rt.block_on(async {
+        let _ = stop.await;
+        relay_task.abort();
+        // The SDK sends its clients a close; the relay passes it on to those still reading.
+        drop(server.stop());
+        let deadline = tokio::time::Instant::now() + Duration::from_millis(500);
+        while counters.connected.load(Ordering::Relaxed) > 0
+            && tokio::time::Instant::now() < deadline
+        {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    });
+    // Dropping the runtime ends what is left (a client that stopped reading).
+    rt.shutdown_background();
 }
 
 fn log_json<M: RecordMessage>(ch: &RawChannel, msg: &M) {

@@ -235,6 +235,8 @@ struct CycleRecord {
     overruns: u32,
     dropped_records: u64,
     dropped_bus_packets: u64,
+    /// `--live`: (dropped before the server, dropped for slow clients) so far.
+    live_dropped: Option<(u64, u64)>,
     /// The truth and the foot slip derived from the previous one.
     truth: Option<(Truth, [f64; 4])>,
     /// Bus packets numbered below this belong to this cycle or an earlier one.
@@ -312,6 +314,7 @@ pub struct DaemonRecorder {
     present: [u16; SERVO_COUNT],
     last_goal_ticks: [u16; SERVO_COUNT],
     prev_adjust: [f64; 4],
+    live: Option<crate::live::LiveCounters>,
 }
 
 impl std::fmt::Debug for DaemonRecorder {
@@ -403,7 +406,13 @@ impl DaemonRecorder {
             present: [0; SERVO_COUNT],
             last_goal_ticks: [0; SERVO_COUNT],
             prev_adjust: [0.0; 4],
+            live: None,
         })
+    }
+
+    /// `--live`: puts the live view's drop counts on every `/health` message.
+    pub fn watch_live(&mut self, live: Option<crate::live::LiveCounters>) {
+        self.live = live;
     }
 
     /// The tap to install with `daemon.bus_mut().set_tap(...)` before start-up, so `/bus` has
@@ -587,6 +596,10 @@ impl Observer for DaemonRecorder {
             overruns: report.faults.overruns,
             dropped_records: self.dropped.counts().records(),
             dropped_bus_packets: self.bus.dropped(),
+            live_dropped: self
+                .live
+                .as_ref()
+                .map(|l| (l.dropped(), l.client_dropped())),
             truth,
             bus_mark: self.bus.written(),
         };
@@ -933,6 +946,8 @@ fn link_health(c: &CycleRecord) -> LinkHealth {
         cycle_overruns: u64::from(c.overruns),
         recorder_dropped_records: c.dropped_records,
         recorder_dropped_bus_packets: c.dropped_bus_packets,
+        live_dropped_records: c.live_dropped.map(|d| d.0),
+        live_client_dropped: c.live_dropped.map(|d| d.1),
         board_rx_dropped_bytes: None,
         board_rx_crc_failures: None,
         board_tx_overruns: None,
@@ -984,6 +999,7 @@ pub async fn record_landing_with(
         pacing,
         RecorderOptions::default(),
     )?;
+    recorder.watch_live(extra.as_ref().and_then(|e| e.live_counters()));
     let landed = match extra {
         Some(second) => {
             let mut tee = crate::observe::Tee {

@@ -759,6 +759,14 @@ pub struct LinkHealth {
     /// Bus packets the recorder dropped so far because its writer fell behind (likewise).
     #[serde(default)]
     pub recorder_dropped_bus_packets: u64,
+    /// `--live`: records dropped before the live server so far (its publisher's queue full);
+    /// null without `--live` and in files from before the field existed.
+    #[serde(default)]
+    pub live_dropped_records: Option<u64>,
+    /// `--live`: messages dropped so far for live clients that fell behind, all clients
+    /// together (per client: the summary and the log); null without `--live`.
+    #[serde(default)]
+    pub live_client_dropped: Option<u64>,
     /// Board-reported bytes dropped from the host link (last board status).
     pub board_rx_dropped_bytes: Option<u32>,
     /// Board-reported host frames with a bad CRC (last board status).
@@ -804,6 +812,18 @@ impl LinkHealth {
                 (
                     "recorder_dropped_bus_packets",
                     count("Bus packets the recorder dropped so far (writer behind)"),
+                ),
+                (
+                    "live_dropped_records",
+                    nullable(count(
+                        "--live: records dropped before the live server so far; null without --live",
+                    )),
+                ),
+                (
+                    "live_client_dropped",
+                    nullable(count(
+                        "--live: messages dropped for slow live clients so far; null without --live",
+                    )),
                 ),
                 (
                     "board_rx_dropped_bytes",
