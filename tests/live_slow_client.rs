@@ -3,8 +3,9 @@
 //! every channel and then never reads again. The landing locks at the same simulated time as
 //! the same landing in lockstep without `--live` (within three cycles), runs its cycles at the rate (wall time of the
 //! run, overruns), the publisher drops nothing, and the messages dropped for the stalled client
-//! are counted: in the log at the default level while it happens, and in the summary, per
-//! client and in total. No external tool: this test always runs.
+//! are counted: in the log at the default level while it happens, in the summary, per client
+//! and in total, and in the recording (`/health`: `live_client_dropped`, rising to the total).
+//! No external tool: this test always runs.
 #![allow(clippy::unwrap_used, clippy::panic)] // tests may unwrap
 
 use std::io::{BufRead, BufReader, Read, Write};
@@ -142,7 +143,17 @@ fn land(extra: &[&str]) -> (serde_json::Value, Option<(TcpStream, usize)>, Strin
 #[test]
 fn a_client_that_never_reads_is_dropped_from_and_counted_and_the_cycle_keeps_time() {
     let (reference, _, _, _) = land(&[]);
-    let (summary, client, log, elapsed) = land(&["--realtime", "--live", "127.0.0.1:0"]);
+    let dir = std::env::temp_dir().join(format!("live-slow-client-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let record = dir.join("landing.mcap");
+    let record_arg = record.to_str().unwrap();
+    let (summary, client, log, elapsed) = land(&[
+        "--realtime",
+        "--record",
+        record_arg,
+        "--live",
+        "127.0.0.1:0",
+    ]);
     let (_socket, subscribed) = client.unwrap();
     let live = &summary["live"];
     let cycles = summary["cycles"].as_u64().unwrap();
@@ -178,9 +189,40 @@ fn a_client_that_never_reads_is_dropped_from_and_counted_and_the_cycle_keeps_tim
     let clients = live["clients"].as_array().unwrap();
     assert_eq!(clients.len(), 1, "{live}");
     assert_eq!(clients[0]["dropped"].as_u64().unwrap(), total, "{live}");
+    // In the recording: every /health carries the counts so far; they rise to the total (the
+    // last cycles' drops may come after the last /health).
+    let health = health_live_counts(&record);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(!health.is_empty());
+    assert!(health.windows(2).all(|w| w[0].1 <= w[1].1), "{health:?}");
+    assert!(health.iter().all(|h| h.0 == 0), "{health:?}");
+    let recorded = health.last().unwrap().1;
+    assert!(recorded > 0 && recorded <= total, "{recorded} of {total}");
+    eprintln!("recorded /health: live_client_dropped {recorded} at the last cycle");
     // Said at the default log level while it happened, with the count.
     assert!(
         log.contains("falls behind:") && log.contains("messages dropped for it so far"),
         "{log}"
     );
+}
+
+/// (live_dropped_records, live_client_dropped) of every `/health` message in the file.
+fn health_live_counts(path: &std::path::Path) -> Vec<(u64, u64)> {
+    use landing_gear::record::reader::{Item, RecordScan};
+    let mut health_id = None;
+    let mut out = Vec::new();
+    for item in RecordScan::open(path).unwrap() {
+        match item.unwrap() {
+            Item::Channel(c) if c.topic == "/health" => health_id = Some(c.id),
+            Item::Message(m) if Some(m.channel_id) == health_id => {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                out.push((
+                    v["live_dropped_records"].as_u64().unwrap(),
+                    v["live_client_dropped"].as_u64().unwrap(),
+                ));
+            }
+            _ => {}
+        }
+    }
+    out
 }
