@@ -167,10 +167,7 @@ fn a_foxglove_client_watches_a_realtime_landing() {
     // Its losses are counted: per client (two clients) and in total.
     let clients = summary["live"]["clients"].as_array().unwrap();
     assert_eq!(clients.len(), 2, "{summary}");
-    let per_client: u64 = clients
-        .iter()
-        .map(|c| c["dropped"].as_u64().unwrap())
-        .sum();
+    let per_client: u64 = clients.iter().map(|c| c["dropped"].as_u64().unwrap()).sum();
     let total = summary["live"]["client_dropped"].as_u64().unwrap();
     assert!(total > 0, "nothing counted for the slow client: {summary}");
     assert_eq!(per_client, total, "{summary}");
@@ -358,7 +355,10 @@ fn a_foxglove_client_watches_run_against_the_simulator() {
     );
     assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
     assert!(seen.get("timed_out").is_none(), "{seen}");
-    assert!(share >= 0.9, "/estimate {estimates} of {span_cycles} cycles\n{seen}");
+    assert!(
+        share >= 0.9,
+        "/estimate {estimates} of {span_cycles} cycles\n{seen}"
+    );
     for topic in ["/tf", "/scene", "/present", "/goals", "/events", "/panel"] {
         assert!(count(&seen, topic) > 0, "{topic} never arrived: {seen}");
     }

@@ -101,7 +101,14 @@ fn stalled_client(url: &str) -> (TcpStream, usize) {
     (s, channels.len())
 }
 
-fn land(extra: &[&str]) -> (serde_json::Value, Option<(TcpStream, usize)>, String, Duration) {
+fn land(
+    extra: &[&str],
+) -> (
+    serde_json::Value,
+    Option<(TcpStream, usize)>,
+    String,
+    Duration,
+) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_landing-gear"))
         .args(["land", "--json", "--scenario", "flat"])
         .args(extra)
@@ -185,7 +192,10 @@ fn a_client_that_never_reads_is_dropped_from_and_counted_and_the_cycle_keeps_tim
     assert_eq!(live["dropped"], 0, "{live}");
     assert!(live["published"].as_u64().unwrap() >= cycles, "{live}");
     let total = live["client_dropped"].as_u64().unwrap();
-    assert!(total > 0, "nothing dropped for a client that never reads: {live}");
+    assert!(
+        total > 0,
+        "nothing dropped for a client that never reads: {live}"
+    );
     let clients = live["clients"].as_array().unwrap();
     assert_eq!(clients.len(), 1, "{live}");
     assert_eq!(clients[0]["dropped"].as_u64().unwrap(), total, "{live}");
@@ -200,6 +210,9 @@ fn a_client_that_never_reads_is_dropped_from_and_counted_and_the_cycle_keeps_tim
     assert!(recorded > 0 && recorded <= total, "{recorded} of {total}");
     eprintln!("recorded /health: live_client_dropped {recorded} at the last cycle");
     // Said at the default log level while it happened, with the count.
+    for line in log.lines().filter(|l| l.contains("live view")) {
+        eprintln!("log: {line}");
+    }
     assert!(
         log.contains("falls behind:") && log.contains("messages dropped for it so far"),
         "{log}"

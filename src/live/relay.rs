@@ -54,7 +54,7 @@ const REPORT_EVERY: Duration = Duration::from_secs(1);
 pub struct ClientStats {
     /// The client's address.
     pub addr: SocketAddr,
-    /// Frames written to the client's socket (data and control).
+    /// WebSocket frames written to the client's socket (data and control).
     pub sent: u64,
     /// Data messages dropped for it because its queue was full.
     pub dropped: u64,
@@ -167,10 +167,12 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, counters: Arc<Re
     }
 }
 
-/// One frame from the SDK, whole, and whether it may be dropped.
+/// One frame from the SDK, whole (or the upgrade response), and whether it may be dropped.
 struct Frame {
     bytes: Vec<u8>,
     data: bool,
+    /// A WebSocket frame (counted in [`ClientStats::sent`]), not the upgrade response.
+    frame: bool,
 }
 
 #[derive(Default)]
@@ -237,7 +239,9 @@ async fn relay(client: TcpStream, upstream: SocketAddr, stats: &Client, counters
                     if client_tx.write_all(&f.bytes).await.is_err() {
                         return;
                     }
-                    stats.sent.fetch_add(1, Ordering::Relaxed);
+                    if f.frame {
+                        stats.sent.fetch_add(1, Ordering::Relaxed);
+                    }
                 }
                 None => shared.ready.notified().await,
             }
@@ -261,7 +265,7 @@ async fn read_sdk(
     let mut last_report: Option<Instant> = None;
     if let Ok(header) = read_header(&mut rx).await {
         let upgraded = header.starts_with(b"HTTP/1.1 101");
-        push(shared, header, false);
+        push(shared, header);
         if upgraded {
             while let Ok(Some(frame)) = read_frame(&mut rx).await {
                 if !offer(shared, frame, stats, counters, &mut last_report) {
@@ -272,19 +276,21 @@ async fn read_sdk(
             // A refused upgrade: pass the rest on as it is.
             let mut rest = Vec::new();
             let _ = (&mut rx).take(MAX_FRAME).read_to_end(&mut rest).await;
-            push(shared, rest, false);
+            push(shared, rest);
         }
     }
     shared.lock().closed = true;
     shared.ready.notify_one();
 }
 
-fn push(shared: &Shared, bytes: Vec<u8>, data: bool) {
+/// Queues what is not a WebSocket frame (the upgrade response, a refusal).
+fn push(shared: &Shared, bytes: Vec<u8>) {
     let mut o = shared.lock();
-    if data {
-        o.data += 1;
-    }
-    o.frames.push_back(Frame { bytes, data });
+    o.frames.push_back(Frame {
+        bytes,
+        data: false,
+        frame: false,
+    });
     drop(o);
     shared.ready.notify_one();
 }
@@ -377,7 +383,11 @@ async fn read_frame<R: AsyncRead + Unpin>(rx: &mut R) -> std::io::Result<Option<
     let fin = head[0] & 0x80 != 0;
     let binary = head[0] & 0x0f == 0x2;
     let data = fin && binary && !masked && bytes.get(start) == Some(&1);
-    Ok(Some(Frame { bytes, data }))
+    Ok(Some(Frame {
+        bytes,
+        data,
+        frame: true,
+    }))
 }
 
 #[cfg(test)]
@@ -423,12 +433,14 @@ mod tests {
             let f = Frame {
                 bytes: binary(&[1]),
                 data: true,
+                frame: true,
             };
             assert!(offer(&shared, f, &client, &counters, &mut last));
         }
         let f = Frame {
             bytes: vec![0x81, 0],
             data: false,
+            frame: true,
         };
         assert!(offer(&shared, f, &client, &counters, &mut last));
         assert_eq!(client.dropped.load(Ordering::Relaxed), 5);

@@ -19,7 +19,7 @@
 //! | `/present` | [`Present`] | present positions: ticks ×8, read mask, rad ×8, hip-foot heights ×4 from the encoders |
 //! | `/bus` | [`BusPacket`] | every Dynamixel packet in both directions: dir, hex bytes, ID, checksum, summary |
 //! | `/events` | [`Event`] | touchdown(leg), all_down, lock, reset, stage, fault(id), alarm(id, bits), servo_back(id), hold, resume, tipped, leg_saturated(leg), overrun, telemetry_silent, telemetry_back |
-//! | `/health` | [`LinkHealth`] | cumulative link health counters (telemetry, bus, cycles, overruns, recorder drops, board status) |
+//! | `/health` | [`LinkHealth`] | cumulative link health counters (telemetry, bus, cycles, overruns, recorder drops, `--live` drops, board status) |
 //! | `/sim/truth` | [`SimTruth`] | simulator only: CoM, velocity, rpy, feet, normal forces, slip, body contact, rope tension |
 //!
 //! Metadata records: `test` ([`TestInfo`]: test_name, operator_note, scenario, controller, gains,
