@@ -21,6 +21,7 @@ pub mod live;
 pub mod mavlink_link;
 pub mod observe;
 pub mod record;
+pub mod reproduce;
 pub mod run;
 pub mod safety;
 pub mod signals;

@@ -59,6 +59,10 @@ enum Command {
     /// Land over a grid of scenario parameters x controllers x seeds, in parallel, over the
     /// in-memory wire; results.csv and the envelope figure (`sweep merge` joins shards).
     Sweep(landing_gear::sweep::SweepArgs),
+    /// Land every case of the thesis' chapters 5 and 6 (each controller, terrain and rig) over
+    /// the real wire and write REPORT.md with one row per check and a figure per case; exits 0
+    /// only when every row is inside its band (1 when one is outside).
+    Reproduce(landing_gear::reproduce::ReproduceArgs),
 }
 
 /// Arguments of `landing-gear land`.
@@ -455,6 +459,28 @@ fn main() -> ExitCode {
         }
         Command::Replay(args) => replay(args),
         Command::Sweep(args) => sweep(args),
+        Command::Reproduce(args) => reproduce(&args),
+    }
+}
+
+fn reproduce(args: &landing_gear::reproduce::ReproduceArgs) -> ExitCode {
+    match landing_gear::reproduce::run_reproduce(args) {
+        Ok(report) => {
+            let text = landing_gear::reproduce::summary_text(&report);
+            let _ = std::io::stdout().write_all(text.as_bytes());
+            if !report.all_pass() {
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "landing-gear: some cases are outside their bands (see {})",
+                    report.report_path.display()
+                );
+            }
+            ExitCode::from(report.exit_code())
+        }
+        Err(e) => {
+            let code = e.exit_code();
+            fail(e, code)
+        }
     }
 }
 
