@@ -57,16 +57,17 @@ pub enum ReproduceError {
         case: String,
         /// Seed.
         seed: u64,
-        /// Why.
-        source: LandError,
+        /// Why (boxed: a landing error is large and this error travels through every
+        /// worker's result).
+        source: Box<LandError>,
     },
     /// A recording or figure failed (its own exit code).
     #[error("case {case}: {source}")]
     Record {
         /// Case id.
         case: String,
-        /// Why.
-        source: RecordError,
+        /// Why (boxed, as `Land`).
+        source: Box<RecordError>,
     },
     /// The worker pool or a runtime could not start (exit code 3).
     #[error("workers: {0}")]
@@ -722,15 +723,18 @@ fn land_recorded(plan: &LandPlan, mcap: &Path, case: &str) -> Result<LandSummary
             crate::record::RecordLandError::Land(source) => ReproduceError::Land {
                 case: case.to_owned(),
                 seed: plan.seed,
-                source,
+                source: Box::new(source),
             },
             crate::record::RecordLandError::Record(source) => ReproduceError::Record {
                 case: case.to_owned(),
-                source,
+                source: Box::new(source),
             },
         })
     })
 }
+
+/// One worker's answer: (case id, seed) and its summary.
+type Landed<'a> = Result<((&'a str, u64), LandSummary), ReproduceError>;
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
@@ -897,7 +901,7 @@ pub fn run_cases(
             let plan = case_plan(case, seed, wire).map_err(|source| ReproduceError::Land {
                 case: case.id.to_owned(),
                 seed,
-                source,
+                source: Box::new(source),
             })?;
             let mcap = figures.join(format!(".{}-{seed}.mcap", case.id));
             work.push((case, seed, plan, mcap));
@@ -909,7 +913,7 @@ pub fn run_cases(
         .build()
         .map_err(|e| ReproduceError::System(e.to_string()))?;
     let start = Instant::now();
-    let landed: Vec<Result<((&str, u64), LandSummary), ReproduceError>> = pool.install(|| {
+    let landed: Vec<Landed<'_>> = pool.install(|| {
         work.par_iter()
             .map(|(case, seed, plan, mcap)| {
                 land_recorded(plan, mcap, case.id).map(|s| ((case.id, *seed), s))
@@ -987,7 +991,7 @@ fn draw_figures(
         )
         .map_err(|source| ReproduceError::Record {
             case: case.id.to_owned(),
-            source,
+            source: Box::new(source),
         })?;
     }
     Ok(())
