@@ -418,7 +418,7 @@ const LAB_FLAT: &[Check] = &[
     },
     Check {
         metric: Metric::ImuPeakRoll,
-        thesis: "-",
+        thesis: "- (\"quickly driven to their setpoints\"; band: ours)",
         source: Source::Figure("6.4.2, Fig. 6-7"),
         band: Band::AtMost(1.0),
     },
@@ -478,7 +478,7 @@ const LAB_STEPS: &[Check] = &[
     },
     Check {
         metric: Metric::TouchdownSpread,
-        thesis: "around 1 s",
+        thesis: "around 1 s (band +-0.5 s: ours)",
         source: Source::Text("6.4.4"),
         band: Band::Between(0.5, 1.5),
     },
@@ -1030,8 +1030,11 @@ fn report_text(
         s,
         "Chapter 5 cases (simulations) land on the thrust rig (eq. 3.55) and are judged on the \
          plant's ground truth; chapter 6 cases (lab) land on the pulley and are judged on what \
-         the daemon estimated from the IMU, as the lab's plots show. \"figure only\": the text \
-         gives no number, the band is issue 10's. A row passes when every seed is inside its \
+         the daemon estimated from the IMU, as the lab's plots show. \"figure only\": the thesis' \
+         text gives no number (its figures are not read here), so the band is issue 10's for \
+         that chapter unless the row says \"band: ours\"; \"within 1 deg of\" a thesis \
+         number is read as at most 1 deg above it for chapter 5 and +-1 deg for chapter 6, as \
+         issue 10 words them. A row passes when every seed is inside its \
          band; \"worst\" is the seed nearest to (or furthest outside) the band's edge, and the \
          case's figure shows that seed's landing (its first row's worst) in the thesis' \
          layout.\n"
