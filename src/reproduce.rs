@@ -531,7 +531,13 @@ pub const CASES: &[Case] = &[
         controller: AttitudeLaw::Pd,
         rig: "thrust",
         checks: SIM_STEPS_SLOW,
-        known_cause: None,
+        known_cause: Some(
+            "the pitch peak is not at touchdown (under 0.5 deg until all feet are down) but when \
+             the lift's fade ends (config/plant/thesis.toml `release_s` = 4 s from the first \
+             contact; seed 3: -1.94 deg at 10.55 s, all down at 7.65 s): the weight moves onto \
+             the legs, the loaded servos give, and the lab's stage-2 pitch gains (6.4.1) level \
+             it again before the lock at 13.65 s. The fade's duration is not in the thesis",
+        ),
     },
     Case {
         id: "c5-steps-fast",
