@@ -14,6 +14,9 @@ use std::time::{Duration, Instant};
 /// Bytes a direction holds before further writes are dropped (like a pty's input queue).
 pub const MEMORY_LINK_CAPACITY: usize = 64 * 1024;
 
+/// The last stretch of a timed wait is spun, not slept (see [`Doorbell::wait`]).
+const SPIN_BELOW: Duration = Duration::from_micros(200);
+
 /// A wake-up signal shared by everything that should rouse the serving loop.
 #[derive(Debug, Default)]
 pub(crate) struct Doorbell {
@@ -50,9 +53,20 @@ impl Doorbell {
                     if now >= d {
                         break;
                     }
+                    if d - now <= SPIN_BELOW {
+                        // A timed sleep wakes 50-100 µs late (the kernel's timer slack and the
+                        // wake-up), as long as a whole reply takes at 1 Mbps: with bus timing
+                        // that would be charged to every transaction. So sleep until shortly
+                        // before the deadline and spin the rest, yielding the core.
+                        drop(rung);
+                        std::hint::spin_loop();
+                        std::thread::yield_now();
+                        rung = lock(&self.rung);
+                        continue;
+                    }
                     rung = self
                         .cv
-                        .wait_timeout(rung, d - now)
+                        .wait_timeout(rung, d - now - SPIN_BELOW)
                         .unwrap_or_else(|p| p.into_inner())
                         .0;
                 }
