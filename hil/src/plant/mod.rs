@@ -26,6 +26,7 @@ mod contact;
 mod dynamics;
 pub mod kinematics;
 mod params;
+pub mod planar;
 mod rig;
 mod terrain;
 
@@ -41,6 +42,7 @@ pub use params::{
     BodyContactParams, BodyParams, ConfigError, FootContactParams, Integrator, LegParams,
     PlantParams,
 };
+pub use planar::PlanarPlant;
 pub use rig::{AttitudeHold, Pulley, Rig, Thrust};
 pub use terrain::{Patch, Penetration, Terrain};
 
