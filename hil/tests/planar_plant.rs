@@ -203,9 +203,9 @@ fn mass_matrix_matches_appendix_a_terms() {
         assert!(close(m[h + 1][h + 1], i_l + m_l * l_cl * l_cl));
     }
     // Symmetric.
-    for i in 0..7 {
-        for j in 0..7 {
-            assert!(close(m[i][j], m[j][i]));
+    for (i, row) in m.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            assert!(close(*v, m[j][i]));
         }
     }
 }

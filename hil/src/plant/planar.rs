@@ -508,9 +508,9 @@ impl PlanarPlant {
         let (m, h) = md.mass_and_bias(q, qd);
         let mut f = -h;
         for leg in 0..PLANAR_LEGS {
-            for j in 0..2 {
+            for (j, tau) in torque[leg].iter().enumerate() {
                 let c = 3 + 2 * leg + j;
-                f[c] += torque[leg][j] + self.passive_joint_torque(q[c], qd[c]);
+                f[c] += tau + self.passive_joint_torque(q[c], qd[c]);
             }
             let k = md.foot(q, qd, leg);
             let vel = k.jac * qd;
