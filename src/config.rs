@@ -283,6 +283,16 @@ fn default_true() -> bool {
 }
 
 impl DaemonConfig {
+    /// Servos not fitted on this gear, bit `i` = servo index `i`: none on a four-legged gear,
+    /// servos 4-7 (LB, RB) on the two-legged one (`[controller] legs = 2`).
+    pub fn absent_servos(&self) -> u8 {
+        if self.controller.legs == 2 {
+            0xF0
+        } else {
+            0
+        }
+    }
+
     /// Reads, parses and validates `path`.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();

@@ -396,6 +396,9 @@ pub struct CycleCore {
     controller: Controller,
     limits: JointLimits,
     ids: [u8; SERVO_COUNT],
+    /// Servos not fitted (bit `i` = servo index `i`; `DaemonConfig::absent_servos`): never
+    /// read, never waited for.
+    absent: u8,
     policy: FaultPolicy,
     tick: u32,
     started_at: Option<Duration>,
@@ -431,12 +434,14 @@ impl CycleCore {
     pub fn new(config: &DaemonConfig) -> Result<Self, CycleError> {
         let limits = config.servos.joint_limits()?;
         let controller = Controller::new(&config.controller, &config.kinematics)?;
-        Ok(Self::with_parts(
+        let mut core = Self::with_parts(
             controller,
             limits,
             config.servos.ids,
             FaultPolicy::from_config(config),
-        ))
+        );
+        core.absent = config.absent_servos();
+        Ok(core)
     }
 
     /// Builds the core from its parts.
@@ -450,6 +455,7 @@ impl CycleCore {
             controller,
             limits,
             ids,
+            absent: 0,
             policy,
             tick: 0,
             started_at: None,
@@ -795,17 +801,20 @@ impl CycleCore {
 
     fn skip_mask(&self) -> u8 {
         if self.tick % MISSING_PROBE_EVERY == 0 {
-            return 0;
+            return self.absent;
         }
         self.faults
             .iter()
             .enumerate()
             .filter(|(_, f)| matches!(f, Some(ServoFault::Missing { .. })))
-            .fold(0, |m, (i, _)| m | (1 << i))
+            .fold(self.absent, |m, (i, _)| m | (1 << i))
     }
 
     fn all_known(&self) -> bool {
-        self.present.iter().all(Option::is_some)
+        self.present
+            .iter()
+            .enumerate()
+            .all(|(i, p)| p.is_some() || self.absent & (1 << i) != 0)
     }
 
     fn update_silence(&mut self, now: Duration, started_at: Duration, fresh: bool) {

@@ -372,7 +372,8 @@ where
             // timeout only bounds what a reply lost on the wire costs.
             master_cfg.timeout_padding = master_cfg.timeout_padding.max(LOCKSTEP_TIMEOUT_PADDING);
         }
-        let bus = DxlMaster::new(bus_io, master_cfg, health.clone());
+        let mut bus = DxlMaster::new(bus_io, master_cfg, health.clone());
+        bus.set_absent(config.absent_servos());
         let telemetry = TelemetryClient::new(telemetry_io, health.clone());
         Ok(Self {
             bus,
@@ -531,8 +532,11 @@ where
         ids: &[u8; SERVO_COUNT],
         report: &mut StartupReport,
     ) -> Result<(), DaemonError> {
+        // A two-legged gear has servos 0-3 only: the others are neither asked nor written.
+        let absent = self.config.absent_servos();
+        let fitted = |i: &usize| absent & (1 << *i) == 0;
         let mut missing = Vec::new();
-        for &id in ids {
+        for (_, &id) in ids.iter().enumerate().filter(|(i, _)| fitted(i)) {
             match with_resync!(self, report, self.bus.identify(id)) {
                 Ok(r) => {
                     report
@@ -561,7 +565,7 @@ where
         let expected_delay = (self.config.bus.return_delay_us / 2).min(254) as u16;
         let expected_srl = u16::from(self.config.bus.status_return_level);
         let mut mismatches = Vec::new();
-        for (i, &id) in ids.iter().enumerate() {
+        for (i, &id) in ids.iter().enumerate().filter(|(i, _)| fitted(i)) {
             let checks: [(&'static Register, u16); 4] = [
                 (&reg::CW_ANGLE_LIMIT, limits.cw[i]),
                 (&reg::CCW_ANGLE_LIMIT, limits.ccw[i]),
@@ -624,7 +628,7 @@ where
         }
 
         // Every Present Position before torque-on: the first hold holds here.
-        for (i, &id) in ids.iter().enumerate() {
+        for (i, &id) in ids.iter().enumerate().filter(|(i, _)| fitted(i)) {
             let ticks = match with_resync!(self, report, self.read_reg(id, &reg::PRESENT_POSITION))
             {
                 Ok(v) => v,
@@ -638,7 +642,7 @@ where
         // SYNC_WRITE here would let torque-on drive a leg to whatever goal the servo held.
         let hold = self.core.startup_goals(&report.positions);
         let speed = self.config.controller.speed_positioning;
-        for (i, &id) in ids.iter().enumerate() {
+        for (i, &id) in ids.iter().enumerate().filter(|(i, _)| fitted(i)) {
             self.write_verified(id, &reg::GOAL_POSITION, hold.ticks()[i], report)
                 .await?;
             self.write_verified(id, &reg::MOVING_SPEED, speed, report)
@@ -646,7 +650,7 @@ where
         }
         self.core.note_applied(Some(speed), None);
         self.torque_on = true;
-        for &id in ids {
+        for (_, &id) in ids.iter().enumerate().filter(|(i, _)| fitted(i)) {
             if let Err(e) = with_resync!(self, report, self.write_reg(id, &reg::TORQUE_ENABLE, 1)) {
                 return Err(self.bus_error(e));
             }
@@ -691,6 +695,8 @@ where
         report: &mut StartupReport,
     ) -> Result<(), DaemonError> {
         let limits = *self.core.limits();
+        let absent = self.config.absent_servos();
+        let fitted = |i: &usize| absent & (1 << *i) == 0;
         let margin = self.core.policy().limit_margin_ticks;
         let outside = |i: usize, t: u16| {
             t.saturating_add(margin) < limits.cw[i] || t > limits.ccw[i].saturating_add(margin)
@@ -698,7 +704,7 @@ where
         // Read again after torque-on: a leg hanging free while start-up retries waited out a
         // noisy bus may have swung since its first read (torque-on drives it back there).
         let mut positions = report.positions;
-        for (i, &id) in ids.iter().enumerate() {
+        for (i, &id) in ids.iter().enumerate().filter(|(i, _)| fitted(i)) {
             if let Ok(t) = with_resync!(self, report, self.read_reg(id, &reg::PRESENT_POSITION)) {
                 positions[i] = Some(t);
             }
@@ -732,7 +738,7 @@ where
             }
             self.pause(INTO_LIMITS_POLL).await?;
             waited += INTO_LIMITS_POLL;
-            for (i, &id) in ids.iter().enumerate() {
+            for (i, &id) in ids.iter().enumerate().filter(|(i, _)| fitted(i)) {
                 if let Ok(t) = with_resync!(self, report, self.read_reg(id, &reg::PRESENT_POSITION))
                 {
                     positions[i] = Some(t);
@@ -762,12 +768,21 @@ where
     async fn set_moving_speed(&mut self, speed: u16) -> Result<(), DaemonError> {
         let bytes = speed.to_le_bytes();
         let ids = self.config.servos.ids;
-        let entries: [SyncWriteEntry<'_>; SERVO_COUNT] = std::array::from_fn(|i| SyncWriteEntry {
-            id: ids[i],
-            data: &bytes,
-        });
+        let absent = self.config.absent_servos();
+        let mut entries: [SyncWriteEntry<'_>; SERVO_COUNT] =
+            std::array::from_fn(|i| SyncWriteEntry {
+                id: ids[i],
+                data: &bytes,
+            });
+        let mut n = 0;
+        for i in 0..SERVO_COUNT {
+            if absent & (1 << i) == 0 {
+                entries[n] = entries[i];
+                n += 1;
+            }
+        }
         let r = &reg::MOVING_SPEED;
-        match self.bus.sync_write(r.address, r.width, &entries).await {
+        match self.bus.sync_write(r.address, r.width, &entries[..n]).await {
             Ok(()) => Ok(()),
             Err(e) => Err(self.bus_error(e)),
         }

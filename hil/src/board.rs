@@ -38,7 +38,7 @@ use landing_gear_protocol::telemetry::{
     HostMessage, LedMode, SensorFrame, MAX_WIRE_FRAME_LEN,
 };
 
-use crate::plant::{GroundTruth, Plant};
+use crate::plant::{AnyPlant, GroundTruth, Plant};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::sensors::{SensorError, SensorSuite};
 use crate::servo::{GoalWatch, ServoBus, ServoParams, SERVO_COUNT};
@@ -97,7 +97,7 @@ pub struct BoardCounters {
 /// The virtual board.
 #[derive(Debug)]
 pub struct VirtualBoard {
-    plant: Plant,
+    plant: AnyPlant,
     bus: ServoBus,
     sensors: SensorSuite,
     tof_offset_body: Vector3<f64>,
@@ -138,18 +138,37 @@ impl VirtualBoard {
         arrangement: Arrangement,
         seed: u64,
     ) -> Result<Self, BoardError> {
-        let plant = scenario.build_plant()?;
+        let plant = scenario.build_any_plant()?;
         let sensors =
             SensorSuite::new(&scenario.sensors, seed).map_err(|source| BoardError::Sensors {
                 scenario: scenario.name.clone(),
                 source,
             })?;
-        Self::with_plant(plant, sensors, ServoParams::default(), arrangement, seed)
+        Self::with_any_plant(plant, sensors, ServoParams::default(), arrangement, seed)
     }
 
     /// A board around an already built plant and sensor suite.
     pub fn with_plant(
         plant: Plant,
+        sensors: SensorSuite,
+        servo_params: ServoParams,
+        arrangement: Arrangement,
+        seed: u64,
+    ) -> Result<Self, BoardError> {
+        Self::with_any_plant(
+            AnyPlant::Full(Box::new(plant)),
+            sensors,
+            servo_params,
+            arrangement,
+            seed,
+        )
+    }
+
+    /// A board around either plant. With the planar model only the servos of legs 0 and 1
+    /// (IDs 1-4: left hip, left knee, right hip, right knee) are on the bus; IDs 5-8 are not
+    /// fitted and never answer (docs/CONVENTIONS.md, "Planar model").
+    pub fn with_any_plant(
+        plant: AnyPlant,
         sensors: SensorSuite,
         servo_params: ServoParams,
         arrangement: Arrangement,
@@ -161,7 +180,12 @@ impl VirtualBoard {
             return Err(BoardError::PlantStep { dt });
         }
         let dt_us = dt_us_f.round() as u64;
-        let bus = ServoBus::prototype(&servo_params, &plant.joint_angles());
+        let mut bus = ServoBus::prototype(&servo_params, &plant.joint_angles());
+        for leg in plant.legs()..4 {
+            for joint in 0..2 {
+                bus.servo_mut(leg, joint).set_silent(true);
+            }
+        }
         let size = plant.params().body.size;
         let tof_offset_body = match sensors.tof.offset_body_m() {
             Some([x, y, z]) => Vector3::new(x, y, z),
@@ -551,7 +575,7 @@ impl VirtualBoard {
     }
 
     /// The plant.
-    pub fn plant(&self) -> &Plant {
+    pub fn plant(&self) -> &AnyPlant {
         &self.plant
     }
 

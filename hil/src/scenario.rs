@@ -31,8 +31,8 @@ use serde::Deserialize;
 
 use crate::faults::FaultConfig;
 use crate::plant::{
-    kinematics, parse_toml, AttitudeHold, ConfigError, InitialState, Patch, Plant, PlantError,
-    PlantParams, Pulley, Rig, Terrain, Thrust,
+    kinematics, parse_toml, AnyPlant, AttitudeHold, ConfigError, InitialState, Patch, PlanarPlant,
+    Plant, PlantError, PlantParams, Pulley, Rig, Terrain, Thrust,
 };
 use crate::sensors::SensorConfig;
 
@@ -108,6 +108,21 @@ pub enum ScenarioError {
 pub struct PlantSection {
     /// "thesis", "prototype" or a path to a parameter file (relative to the scenario file).
     pub params: String,
+    /// Which model: the 4-legged 3-D plant (default) or the 2-legged planar model.
+    #[serde(default)]
+    pub model: PlantModel,
+}
+
+/// `[plant] model`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantModel {
+    /// The 4-legged 3-D plant (`hil/src/plant/mod.rs`).
+    #[default]
+    FourLegs,
+    /// The 2-legged planar model of thesis Appendix A (`hil/src/plant/planar.rs`); servos
+    /// IDs 1-4 only.
+    Planar,
 }
 
 /// Terrain kinds.
@@ -242,6 +257,11 @@ pub struct Scenario {
     /// One-line description.
     #[serde(default)]
     pub description: String,
+    /// The daemon config this scenario is meant for (path relative to the scenario file), used
+    /// by `landing-gear land` when no `--config` is given; e.g. the planar scenarios name
+    /// `../sim_planar.toml`, which declares two legs.
+    #[serde(default)]
+    pub daemon_config: Option<String>,
     /// Plant parameter set.
     pub plant: PlantSection,
     /// Terrain.
@@ -373,6 +393,13 @@ impl Scenario {
                 Err(self.invalid(section, key, "must be finite"))
             }
         };
+        if self.plant.model == PlantModel::Planar && self.rig.kind == RigKind::Pulley {
+            return Err(self.invalid(
+                "rig",
+                "kind",
+                "the planar model takes \"free\" or \"thrust\" (thesis 5.4 lowers it with thrust)",
+            ));
+        }
         // Bounds of what a landing test can mean; past them a value is a typo, and some (a
         // duration of years, a rope of 1e12 N/m) would hang or blow up the integration.
         let within = |section: &str, key: &str, v: f64, lo: f64, hi: f64| {
@@ -529,6 +556,16 @@ impl Scenario {
         self.rig.anchor_height.unwrap_or(2.5)
     }
 
+    /// The daemon config named by `daemon_config`, resolved against the scenario's directory.
+    pub fn daemon_config_path(&self) -> Option<PathBuf> {
+        let name = self.daemon_config.as_ref()?;
+        let path = Path::new(name);
+        Some(match (&self.base_dir, path.is_relative()) {
+            (Some(dir), true) => dir.join(path),
+            _ => path.to_path_buf(),
+        })
+    }
+
     /// The plant parameters named by `[plant] params`.
     pub fn plant_params(&self) -> Result<PlantParams, ScenarioError> {
         if let Some(p) = PlantParams::named(&self.plant.params) {
@@ -640,7 +677,26 @@ impl Scenario {
         }
     }
 
-    /// Build the plant this scenario describes.
+    /// Build the plant this scenario describes, either model.
+    pub fn build_any_plant(&self) -> Result<AnyPlant, ScenarioError> {
+        match self.plant.model {
+            PlantModel::FourLegs => Ok(AnyPlant::Full(Box::new(self.build_plant()?))),
+            PlantModel::Planar => {
+                let params = self.plant_params()?;
+                let wrap = |source| ScenarioError::Plant {
+                    file: self.source_name.clone(),
+                    source,
+                };
+                let terrain = self.terrain().map_err(wrap)?;
+                let initial = self.initial_state(&params, &terrain);
+                let plant = PlanarPlant::new(&params, terrain, self.rig(&params), &initial)
+                    .map_err(wrap)?;
+                Ok(AnyPlant::Planar(Box::new(plant)))
+            }
+        }
+    }
+
+    /// Build the 4-legged plant this scenario describes (whatever `[plant] model` says).
     pub fn build_plant(&self) -> Result<Plant, ScenarioError> {
         let params = self.plant_params()?;
         let wrap = |source| ScenarioError::Plant {

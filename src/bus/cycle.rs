@@ -71,11 +71,20 @@ where
         let ticks: &[u16; SERVO_COUNT] = goals.ticks();
         let data: [[u8; 2]; SERVO_COUNT] = std::array::from_fn(|i| ticks[i].to_le_bytes());
         let ids = self.config().ids;
-        let entries: [SyncWriteEntry<'_>; SERVO_COUNT] = std::array::from_fn(|i| SyncWriteEntry {
-            id: ids[i],
-            data: &data[i],
-        });
-        self.sync_write(addr::GOAL_POSITION, 2, &entries).await
+        let mut entries: [SyncWriteEntry<'_>; SERVO_COUNT] =
+            std::array::from_fn(|i| SyncWriteEntry {
+                id: ids[i],
+                data: &data[i],
+            });
+        // Only the fitted servos (all eight on a four-legged gear: the packet is unchanged).
+        let mut n = 0;
+        for i in 0..SERVO_COUNT {
+            if self.absent() & (1 << i) == 0 {
+                entries[n] = entries[i];
+                n += 1;
+            }
+        }
+        self.sync_write(addr::GOAL_POSITION, 2, &entries[..n]).await
     }
 
     /// Expected bus time of one Present Position READ: request and reply on the wire plus the
@@ -124,6 +133,7 @@ where
         let planned = fits.max(1);
         let start = Instant::now();
         let ids = self.config().ids;
+        let skip = skip | self.absent();
         let mut out = PositionReadout::default();
         let first = *cursor % SERVO_COUNT;
         let mut timeouts_in_a_row = 0;

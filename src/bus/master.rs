@@ -56,6 +56,9 @@ pub struct DxlMaster<T> {
     folded: DecoderStats,
     health: Arc<LinkHealth>,
     tap: Option<BusTap>,
+    /// Servos not fitted on this gear (bit `i` = servo index `i`): the per-cycle helpers
+    /// neither read nor write them (a two-legged gear has servos 0-3 only).
+    absent: u8,
     tx: [u8; MAX_PACKET_LEN],
     rx: [u8; RX_CHUNK],
 }
@@ -145,6 +148,7 @@ where
             folded: DecoderStats::default(),
             health,
             tap: None,
+            absent: 0,
             tx: [0; MAX_PACKET_LEN],
             rx: [0; RX_CHUNK],
         }
@@ -153,6 +157,17 @@ where
     /// Installs (or removes) the transaction log tap.
     pub fn set_tap(&mut self, tap: Option<BusTap>) {
         self.tap = tap;
+    }
+
+    /// Marks the servos that are not fitted (bit `i` = servo index `i`, from
+    /// [`DaemonConfig::absent_servos`](crate::config::DaemonConfig::absent_servos)).
+    pub fn set_absent(&mut self, mask: u8) {
+        self.absent = mask;
+    }
+
+    /// The servos not fitted (bit `i` = servo index `i`).
+    pub fn absent(&self) -> u8 {
+        self.absent
     }
 
     /// The settings in use.

@@ -57,6 +57,13 @@ pub enum LockMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
+    /// Legs the gear has: 4 (LF, RF, LB, RB, the default) or 2, the planar two-legged gear of
+    /// thesis 3.2 / 5.4.2 (LF is its left leg, RF its right; LB and RB are not fitted). With 2 the
+    /// controller levels roll only and holds the pitch error at zero ("the level controller acts
+    /// only in the roll angle while the pitch angle is constrained to be zero", 5.4.2), and the
+    /// daemon neither reads nor writes servos 4-7. Omitted from a serialised config when 4.
+    #[serde(skip_serializing_if = "is_four")]
+    pub legs: u8,
     /// Attitude law: `"pd"`, `"smc"` or `"super-twisting"`.
     pub attitude: AttitudeLaw,
     /// Filtered range above which the legs take the flight pose and the landing state resets
@@ -104,6 +111,11 @@ pub struct ControllerConfig {
     pub estimator: EstimatorConfig,
 }
 
+/// Serde helper: the default leg count is not written out.
+fn is_four(legs: &u8) -> bool {
+    *legs == 4
+}
+
 impl Default for ControllerConfig {
     fn default() -> Self {
         Self::prototype()
@@ -115,6 +127,7 @@ impl ControllerConfig {
     /// prototype, pitch set-point 0.02 rad for the tail), the default.
     pub fn prototype() -> Self {
         Self {
+            legs: 4,
             attitude: AttitudeLaw::Pd,
             flight_above_mm: 500.0,
             landing_below_mm: 300.0,

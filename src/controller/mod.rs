@@ -473,7 +473,7 @@ impl Controller {
                 } else if tot == 0 {
                     self.state.stage = Stage::Approach;
                     self.state.balanced_us = 0;
-                } else if tot < 4 {
+                } else if tot < self.cfg.legs {
                     self.state.stage = Stage::Landing1;
                     self.state.balanced_us = 0;
                     cmd = self.attitude_command(GainSet::Stage1, dt);
@@ -538,7 +538,8 @@ impl Controller {
     /// threshold, and losing contact clears the force PD's previous error.
     fn update_contacts(&mut self, now: Duration, events: &mut Events) {
         let threshold = self.cfg.contact_threshold;
-        for leg in Leg::ALL {
+        let legs = self.cfg.legs;
+        for leg in Leg::ALL.into_iter().take(usize::from(legs)) {
             let s = &mut self.state.legs[leg.index()];
             if !s.touched {
                 if s.fsr_filtered > threshold {
@@ -549,7 +550,7 @@ impl Controller {
                     if self.state.first_touchdown_at.is_none() {
                         self.state.first_touchdown_at = Some(now);
                     }
-                    if self.state.touched_count == 4 {
+                    if self.state.touched_count == legs {
                         self.state.all_down_at = Some(now);
                         events.insert(Event::AllDown);
                     }
@@ -599,7 +600,13 @@ impl Controller {
     fn attitude_command(&mut self, gains: GainSet, dt: f64) -> AttitudeCommand {
         let sp = self.cfg.setpoints;
         let e_roll = sp.roll_rad - self.state.roll_rad;
-        let e_pitch = sp.pitch_rad - self.state.pitch_rad;
+        // Two legs in one plane cannot pitch the body: thesis 5.4.2 constrains the pitch to zero
+        // and levels roll alone.
+        let e_pitch = if self.cfg.legs == 2 {
+            0.0
+        } else {
+            sp.pitch_rad - self.state.pitch_rad
+        };
         self.attitude.update(gains, e_roll, e_pitch, dt)
     }
 
@@ -607,9 +614,10 @@ impl Controller {
     fn is_settled(&self) -> bool {
         let sp = self.cfg.setpoints;
         let band = sp.balance_band_rad;
+        let legs = usize::from(self.cfg.legs);
         (self.state.roll_rad - sp.roll_rad).abs() < band
-            && (self.state.pitch_rad - sp.pitch_rad).abs() < band
-            && self.state.legs.iter().all(|l| l.contact)
+            && (legs == 2 || (self.state.pitch_rad - sp.pitch_rad).abs() < band)
+            && self.state.legs.iter().take(legs).all(|l| l.contact)
     }
 
     /// Stage 1 (App. C `landing()`): untouched legs extend at `extend_rate_m_s`; touched legs
@@ -621,7 +629,8 @@ impl Controller {
         }
         let f = self.cfg.force;
         let sp = self.cfg.force_setpoint;
-        for leg in Leg::ALL {
+        // Legs not fitted (LB, RB on the two-legged gear) keep their landing pose.
+        for leg in Leg::ALL.into_iter().take(usize::from(self.cfg.legs)) {
             let i = leg.index();
             let mut s = self.state.legs[i];
             let rate = if !s.touched {
@@ -647,7 +656,7 @@ impl Controller {
         if dt <= 0.0 {
             return;
         }
-        for leg in Leg::ALL {
+        for leg in Leg::ALL.into_iter().take(usize::from(self.cfg.legs)) {
             let i = leg.index();
             let s = self.state.legs[i];
             let extend = if s.contact {
@@ -840,6 +849,12 @@ pub fn force_law(f: &config::ForceConfig, setpoint: f64, s: &mut LegState, dt: f
 fn validate(cfg: &ControllerConfig) -> Result<(), ControllerError> {
     fn err(field: &'static str, reason: &'static str) -> Result<(), ControllerError> {
         Err(ControllerError::InvalidConfig { field, reason })
+    }
+    if cfg.legs != 2 && cfg.legs != 4 {
+        return err(
+            "legs",
+            "must be 4 (the gear) or 2 (the planar two-legged gear)",
+        );
     }
     let (est, st) = (&cfg.estimator, &cfg.super_twisting);
     let non_negative: &[(&'static str, f64)] = &[

@@ -46,6 +46,123 @@ pub use planar::PlanarPlant;
 pub use rig::{AttitudeHold, Pulley, Rig, Thrust};
 pub use terrain::{Patch, Penetration, Terrain};
 
+/// The plant a board drives: the 4-legged model (the default) or the 2-legged planar model of
+/// Appendix A ([`PlanarPlant`], scenario `[plant] model = "planar"`). Both present the same
+/// four-leg layout to the servos and sensors; the planar one fills legs 0 (left) and 1 (right).
+#[derive(Debug, Clone)]
+pub enum AnyPlant {
+    /// The 3-D, 4-legged plant.
+    Full(Box<Plant>),
+    /// The planar, 2-legged plant.
+    Planar(Box<PlanarPlant>),
+}
+
+impl AnyPlant {
+    /// Plant parameters.
+    pub fn params(&self) -> &PlantParams {
+        match self {
+            AnyPlant::Full(p) => p.params(),
+            AnyPlant::Planar(p) => p.params(),
+        }
+    }
+
+    /// Integration step (s).
+    pub fn dt(&self) -> f64 {
+        match self {
+            AnyPlant::Full(p) => p.dt(),
+            AnyPlant::Planar(p) => p.dt(),
+        }
+    }
+
+    /// Legs the model has (4 or 2).
+    pub fn legs(&self) -> usize {
+        match self {
+            AnyPlant::Full(_) => LEGS,
+            AnyPlant::Planar(_) => planar::PLANAR_LEGS,
+        }
+    }
+
+    /// Joint angles, four-leg layout.
+    pub fn joint_angles(&self) -> [[f64; 2]; 4] {
+        match self {
+            AnyPlant::Full(p) => p.joint_angles(),
+            AnyPlant::Planar(p) => p.joint_angles(),
+        }
+    }
+
+    /// Joint rates, four-leg layout.
+    pub fn joint_rates(&self) -> [[f64; 2]; 4] {
+        match self {
+            AnyPlant::Full(p) => p.joint_rates(),
+            AnyPlant::Planar(p) => p.joint_rates(),
+        }
+    }
+
+    /// One integration step under the joint torques.
+    pub fn step(&mut self, joint_torque: &[[f64; 2]; 4]) {
+        match self {
+            AnyPlant::Full(p) => p.step(joint_torque),
+            AnyPlant::Planar(p) => p.step(joint_torque),
+        }
+    }
+
+    /// Normal force per foot (N), four-leg layout.
+    pub fn foot_normal_forces(&self) -> [f64; 4] {
+        match self {
+            AnyPlant::Full(p) => p.foot_normal_forces(),
+            AnyPlant::Planar(p) => p.foot_normal_forces(),
+        }
+    }
+
+    /// Specific force in body axes (m/s^2).
+    pub fn specific_force_body(&self) -> Vector3<f64> {
+        match self {
+            AnyPlant::Full(p) => p.specific_force_body(),
+            AnyPlant::Planar(p) => p.specific_force_body(),
+        }
+    }
+
+    /// Angular velocity in body axes (rad/s).
+    pub fn angular_velocity_body(&self) -> Vector3<f64> {
+        match self {
+            AnyPlant::Full(p) => p.angular_velocity_body(),
+            AnyPlant::Planar(p) => p.angular_velocity_body(),
+        }
+    }
+
+    /// Range along body -z from a body point (m).
+    pub fn range_along_body_axis(&self, sensor_offset_body: Vector3<f64>) -> Option<f64> {
+        match self {
+            AnyPlant::Full(p) => p.range_along_body_axis(sensor_offset_body),
+            AnyPlant::Planar(p) => p.range_along_body_axis(sensor_offset_body),
+        }
+    }
+
+    /// Ground truth.
+    pub fn truth(&self) -> GroundTruth {
+        match self {
+            AnyPlant::Full(p) => p.truth(),
+            AnyPlant::Planar(p) => p.truth(),
+        }
+    }
+
+    /// The 4-legged plant, if this is one.
+    pub fn as_full(&self) -> Option<&Plant> {
+        match self {
+            AnyPlant::Full(p) => Some(p),
+            AnyPlant::Planar(_) => None,
+        }
+    }
+
+    /// The planar plant, if this is one.
+    pub fn as_planar(&self) -> Option<&PlanarPlant> {
+        match self {
+            AnyPlant::Full(_) => None,
+            AnyPlant::Planar(p) => Some(p),
+        }
+    }
+}
+
 /// Contact points of the body box (body frame): a 3 x 3 grid on the bottom face and the four top
 /// corners; enough to catch the box landing on any face of the terrain or a step edge.
 const BODY_POINTS: usize = 13;

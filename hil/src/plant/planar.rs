@@ -542,6 +542,12 @@ impl PlanarPlant {
             // Along body z: u(θ + π) = (-sin θ, cos θ).
             let dir = u(q[2] + std::f64::consts::PI);
             f += com.jac.transpose() * (dir * thrust);
+            if let Some(hold) = &t.hold {
+                // The helicopter's own attitude hold (limited authority, `Rig`): a moment on
+                // the body about x, i.e. on the roll coordinate.
+                let w = Vector3::new(qd[2], 0.0, 0.0);
+                f[2] += hold.moment(q[2], 0.0, &w, thrust).x;
+            }
         }
         let qdd = m.cholesky()?.solve(&f);
         qdd.iter().all(|v| v.is_finite()).then_some(Eval {
