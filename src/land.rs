@@ -12,7 +12,7 @@ use std::time::Duration;
 use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::faults::FaultConfig;
 use landing_gear_hil::plant::GroundTruth;
-use landing_gear_hil::scenario::Scenario;
+use landing_gear_hil::scenario::{PlantModel, Scenario};
 use landing_gear_hil::serve::{self, PtyLinks, ServeConfig, ServeError, SimHandle};
 use landing_gear_protocol::link::{Arrangement, Pacing};
 use serde::Serialize;
@@ -721,7 +721,13 @@ impl LandOptions {
     /// Loads and checks the scenario and daemon configuration, applying overrides.
     pub fn plan(&self) -> Result<LandPlan, LandError> {
         let scenario = Scenario::resolve(&self.scenario)?;
-        let (source, file) = match &self.config {
+        // Without --config, a scenario's `daemon_config` (e.g. the planar scenarios name
+        // config/sim_planar.toml) wins over the built-in config/sim.toml.
+        let path = self
+            .config
+            .clone()
+            .or_else(|| scenario.daemon_config_path());
+        let (source, file) = match &path {
             Some(p) => (
                 std::fs::read_to_string(p)
                     .map_err(|e| LandError::Usage(format!("cannot read {}: {e}", p.display())))?,
@@ -733,6 +739,23 @@ impl LandOptions {
             ),
         };
         let mut config = DaemonConfig::from_toml_str(&source, &file)?;
+        // The daemon cannot tell (it would wait for servos 5-8 and stop with "servos missing");
+        // the harness knows both files and says so plainly.
+        let planar = scenario.plant.model == PlantModel::Planar;
+        if planar != (config.controller.legs == 2) {
+            return Err(LandError::Usage(format!(
+                "scenario {} has {} legs but {} declares `[controller] legs = {}`{}",
+                scenario.name,
+                if planar { 2 } else { 4 },
+                file.display(),
+                config.controller.legs,
+                if planar {
+                    " (use config/sim_planar.toml, or omit --config to use the scenario's daemon_config)"
+                } else {
+                    ""
+                }
+            )));
+        }
         if let Some(law) = self.controller {
             config.controller.attitude = law;
         }

@@ -91,7 +91,8 @@ struct LandArgs {
     #[arg(long, value_name = "SECONDS", default_value = "1",
           value_parser = landing_gear::bounds::parse_after_lock)]
     after_lock: std::time::Duration,
-    /// Daemon configuration (default: the built-in config/sim.toml).
+    /// Daemon configuration (default: the scenario's `daemon_config`, else the built-in
+    /// config/sim.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Use the single-link arrangement (servo bus inside the telemetry link).
