@@ -283,3 +283,32 @@ fn unreadable_file_names_the_file() {
         "{err}"
     );
 }
+
+#[test]
+fn planar_config_declares_two_legs_and_differs_from_sim_only_there_and_in_the_5_9_gains() {
+    let p = DaemonConfig::load(config_path("sim_planar.toml")).unwrap();
+    let s = DaemonConfig::load(config_path("sim.toml")).unwrap();
+    assert_eq!(p.controller.legs, 2);
+    assert_eq!(s.controller.legs, 4);
+    assert_eq!(p.absent_servos(), 0xF0);
+    assert_eq!(s.absent_servos(), 0);
+    // Thesis 5.9.
+    assert_eq!(
+        (p.controller.smc.roll.k_d, p.controller.smc.roll.delta),
+        (0.3, 0.08)
+    );
+    let st = p.controller.super_twisting.roll;
+    assert_eq!((st.lambda, st.w), (0.5, 0.1));
+    let mut q = p.clone();
+    q.controller.legs = 4;
+    q.controller.smc = s.controller.smc;
+    q.controller.super_twisting = s.controller.super_twisting;
+    assert_eq!(q, s);
+}
+
+#[test]
+fn leg_count_other_than_2_or_4_is_rejected() {
+    let src = prototype_source().replacen("attitude = \"pd\"", "attitude = \"pd\"\nlegs = 3", 1);
+    let err = load_as_prototype(&src).unwrap_err().to_string();
+    assert!(err.contains("controller.legs"), "{err}");
+}
