@@ -34,8 +34,9 @@
 //! angles of the rest of the simulator (eq. 4.7, from the downward vertical, about body +x): a link
 //! at absolute angle `φ = θ + q_h (+ q_k)` points along `u(φ) = (sin φ, -cos φ)` in the world y-z
 //! plane. The thesis' `β = θ + q` measure from the body's y axis and its y axis points to the
-//! right leg: `β_thesis = π/2 - φ`, mirrored. Hips sit at body `(±D_y, -D_z)`, left `+D_y`
-//! (eq. 3.6-3.7).
+//! right leg, so its roll is `-θ` and its absolute link angle `β = -(φ + π/2)` (App. B's landing
+//! pose checks it: right upper link `β = 0` is servo `-π/2`, left `β = -π` is `+π/2`, lower links
+//! `β = -π/2` are `φ = 0`). Hips sit at body `(±D_y, -D_z)`, left `+D_y` (eq. 3.6-3.7).
 //!
 //! Contact reuses the 3-D model's foot contact (eq. 3.57-3.62) and terrain with every point at
 //! world x = 0: the plane of the model is the world x = 0 plane.
