@@ -1,6 +1,6 @@
 //! Physics invariants of the planar model (thesis Appendix A), each against an independent truth:
 //! energy, free fall of the CoM, static equilibrium, symmetry, and the terms of A.3-A.6 that are
-//! printed unambiguously.
+//! printed unambiguously; and the planar board: only servos 1-4 answer, no pulley rig.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use landing_gear_hil::plant::planar::PlanarPlant;
@@ -208,4 +208,42 @@ fn mass_matrix_matches_appendix_a_terms() {
             assert!(close(*v, m[j][i]));
         }
     }
+}
+
+#[test]
+fn planar_board_answers_servos_1_to_4_only() {
+    use landing_gear_hil::board::VirtualBoard;
+    use landing_gear_hil::scenario::Scenario;
+    use landing_gear_protocol::dxl::{InstructionPacket, StatusDecoder};
+    use landing_gear_protocol::link::Arrangement;
+    let scenario = Scenario::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/scenarios/planar_step8.toml"
+    ))
+    .unwrap();
+    let mut b = VirtualBoard::new(&scenario, Arrangement::Split, 1).unwrap();
+    assert!(b.plant().as_planar().is_some());
+    for id in 1..=8u8 {
+        b.handle_bus_bytes(&InstructionPacket::ping(id).unwrap().to_vec().unwrap());
+        let mut out = Vec::new();
+        while b.poll_bus_transmit(&mut out).is_some() {}
+        let mut dec = StatusDecoder::new();
+        dec.handle_bytes(&out);
+        let answered = dec.poll().is_some_and(|s| s.id == id);
+        assert_eq!(answered, id <= 4, "servo {id}");
+    }
+}
+
+#[test]
+fn planar_scenario_rejects_the_pulley() {
+    use landing_gear_hil::scenario::Scenario;
+    let src = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/scenarios/planar_step8.toml"
+    ))
+    .unwrap()
+    .replacen("kind = \"thrust\"", "kind = \"pulley\"", 1)
+    .replacen("attitude_hold = true\n", "", 1);
+    let err = Scenario::from_toml_str(&src, "planar_step8.toml").unwrap_err();
+    assert!(err.to_string().contains("rig.kind"), "{err}");
 }
