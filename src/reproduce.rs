@@ -295,6 +295,12 @@ pub struct Case {
     pub known_cause: Option<&'static str>,
 }
 
+/// The two-legged daemon configuration the planar scenarios name as their `daemon_config`.
+const PLANAR_CONFIG: Option<(&str, &str)> = Some((
+    "config/sim_planar.toml",
+    include_str!("../config/sim_planar.toml"),
+));
+
 macro_rules! scenario {
     ($name:literal) => {
         (
@@ -484,10 +490,43 @@ const LAB_STEPS: &[Check] = &[
     },
 ];
 
-/// Every case of chapters 5 and 6 this tree can land. The planar model's cases (5.4.2, 5.9;
-/// `config/scenarios/planar_step{8,11,14}.toml`, `planar_slope20.toml` with
-/// `config/sim_planar.toml`: peak roll 1.5-2 deg +- 0.5, CoM shift <= 2 cm, text 5.4.2) are one
-/// entry each once those files exist.
+const PLANAR_STEPS: &[Check] = &[
+    Check {
+        metric: Metric::TruePeakRoll,
+        thesis: "1.5-2 deg",
+        source: Source::Text("5.4.2"),
+        band: Band::Between(1.0, 2.5),
+    },
+    Check {
+        metric: Metric::Drift,
+        thesis: "at most 2 cm",
+        source: Source::Text("5.4.2"),
+        band: Band::AtMost(0.02),
+    },
+    Check {
+        metric: Metric::Locked,
+        thesis: "levels and locks",
+        source: Source::Figure("5.4.2, Fig. 5-10"),
+        band: Band::Yes,
+    },
+];
+
+const PLANAR_SLOPE: &[Check] = &[
+    Check {
+        metric: Metric::TruePeakRoll,
+        thesis: "better than the 4-legged model (3.5 deg)",
+        source: Source::Text("5.9; 5.7 for the 4-legged SMC"),
+        band: Band::AtMost(3.5),
+    },
+    Check {
+        metric: Metric::Locked,
+        thesis: "settles",
+        source: Source::Figure("5.9, Fig. 5-22"),
+        band: Band::Yes,
+    },
+];
+
+/// Every case of chapters 5 and 6 this tree can land.
 pub const CASES: &[Case] = &[
     Case {
         id: "c5-slope-pd",
@@ -555,6 +594,69 @@ pub const CASES: &[Case] = &[
              0.12 m steps, so it pivots on it until the last foot is down. The thesis' \
              simulation ran Table 5-4's gains on forces in newtons, which the daemon does not \
              have",
+        ),
+    },
+    Case {
+        id: "c5-planar-step8",
+        chapter: Chapter::Simulation,
+        figure: "5.4.2, Fig. 5-9 set-up, 8 cm step",
+        scenario: scenario!("planar_step8"),
+        config: PLANAR_CONFIG,
+        controller: AttitudeLaw::Pd,
+        rig: "thrust (planar)",
+        checks: PLANAR_STEPS,
+        known_cause: None,
+    },
+    Case {
+        id: "c5-planar-step11",
+        chapter: Chapter::Simulation,
+        figure: "5.4.2, Fig. 5-9 set-up, 11 cm step",
+        scenario: scenario!("planar_step11"),
+        config: PLANAR_CONFIG,
+        controller: AttitudeLaw::Pd,
+        rig: "thrust (planar)",
+        checks: PLANAR_STEPS,
+        known_cause: None,
+    },
+    Case {
+        id: "c5-planar-step14",
+        chapter: Chapter::Simulation,
+        figure: "5.4.2, Fig. 5-9 set-up, 14 cm step",
+        scenario: scenario!("planar_step14"),
+        config: PLANAR_CONFIG,
+        controller: AttitudeLaw::Pd,
+        rig: "thrust (planar)",
+        checks: PLANAR_STEPS,
+        known_cause: Some(
+            "the gear's stroke (the firmware's 125 mm, feet 0.287 m apart) cannot level a 14 cm \
+             step: at least 3.0 deg remain (tests/planar_landing.rs), so the body never enters \
+             the balanced band and the landing never locks",
+        ),
+    },
+    Case {
+        id: "c5-planar-slope-smc",
+        chapter: Chapter::Simulation,
+        figure: "5.9, Fig. 5-22",
+        scenario: scenario!("planar_slope20"),
+        config: PLANAR_CONFIG,
+        controller: AttitudeLaw::Smc,
+        rig: "thrust (planar)",
+        checks: PLANAR_SLOPE,
+        known_cause: None,
+    },
+    Case {
+        id: "c5-planar-slope-st",
+        chapter: Chapter::Simulation,
+        figure: "5.9, Fig. 5-22",
+        scenario: scenario!("planar_slope20"),
+        config: PLANAR_CONFIG,
+        controller: AttitudeLaw::SuperTwisting,
+        rig: "thrust (planar)",
+        checks: PLANAR_SLOPE,
+        known_cause: Some(
+            "with the 5.9 gains (lambda 0.5, W 0.1) super-twisting keeps oscillating about level \
+             (the chattering 5.8 and 5.10 describe) and never stays inside the balanced band for \
+             the lock time; with the lab's gains of 6.5 it locks (README, planar model)",
         ),
     },
     Case {

@@ -5,7 +5,7 @@
 //! name = "slope20"
 //! description = "..."
 //! [plant]
-//! params = "thesis"            # "thesis" | "prototype" | path relative to this file
+//! params = "thesis"            # "thesis" | "prototype" | "planar" | path relative to this file
 //! [terrain]
 //! kind = "slope"               # "flat" | "slope" | "multi_level"
 //! angle_deg = 20.0
@@ -581,7 +581,7 @@ impl Scenario {
                 "plant",
                 "params",
                 &format!(
-                    "neither \"thesis\", \"prototype\" nor an existing file ({})",
+                    "neither \"thesis\", \"prototype\", \"planar\" nor an existing file ({})",
                     path.display()
                 ),
             ));

@@ -17,6 +17,18 @@ fn builtin_parameter_sets_parse() {
     assert!((thesis.total_mass() - 3.5).abs() < 1e-12);
     assert_eq!(thesis.legs.upper_length, 0.0935);
     assert_eq!(thesis.foot_contact.stiffness, 900.0);
+    let planar = PlantParams::from_toml_str(
+        include_str!("../../config/plant/planar.toml"),
+        "planar.toml",
+    )
+    .unwrap();
+    assert_eq!(planar, PlantParams::planar());
+    assert_eq!(PlantParams::named("planar"), Some(planar.clone()));
+    // Table 5-1: 3 kg in all, the body and two legs (`total_mass` counts the 3-D plant's four).
+    let two_legs = planar.body.mass
+        + planar.body.rotor_mass
+        + 2.0 * (planar.legs.upper_mass + planar.legs.lower_mass);
+    assert!((two_legs - 3.0).abs() < 1e-9, "{two_legs}");
     let proto = PlantParams::prototype();
     assert_eq!(proto.name, "prototype");
     assert!((proto.total_mass() - 3.0).abs() < 1e-12);

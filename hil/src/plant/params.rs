@@ -8,6 +8,8 @@ use serde::{Deserialize, Serialize};
 const THESIS_TOML: &str = include_str!("../../../config/plant/thesis.toml");
 /// The prototype parameter set (Appendix C link lengths, 3 kg), compiled in.
 const PROTOTYPE_TOML: &str = include_str!("../../../config/plant/prototype.toml");
+/// The two-legged planar model's set (Table 5-1, 5.4.1 ground).
+const PLANAR_TOML: &str = include_str!("../../../config/plant/planar.toml");
 
 /// Error loading or validating a parameter file.
 #[derive(Debug, thiserror::Error)]
@@ -271,11 +273,17 @@ impl PlantParams {
         Self::builtin(PROTOTYPE_TOML, "config/plant/prototype.toml")
     }
 
-    /// A built-in set by name: "thesis" or "prototype".
+    /// The planar model's set (`config/plant/planar.toml`): Table 5-1 and the 5.4.1 ground.
+    pub fn planar() -> PlantParams {
+        Self::builtin(PLANAR_TOML, "config/plant/planar.toml")
+    }
+
+    /// A built-in set by name: "thesis", "prototype" or "planar".
     pub fn named(name: &str) -> Option<PlantParams> {
         match name {
             "thesis" => Some(Self::thesis()),
             "prototype" => Some(Self::prototype()),
+            "planar" => Some(Self::planar()),
             _ => None,
         }
     }
