@@ -5,7 +5,8 @@
 //! Reported as time per cycle; cycles per second = 1 / that. The physical ceiling for 8 goals and
 //! 8 reads at 1 Mbps with Return Delay Time 0 is about 625 Hz (1.6 ms of wire time per cycle).
 //!
-//! The last two cases put the USB adapter's latency timer between the bus and the daemon (the
+//! The ptys cases run the same cycle through the simulator's kernel ptys, opened by the daemon as
+//! serial ports (as `run` opens the prototype's). The last two cases put the USB adapter's latency timer between the bus and the daemon (the
 //! simulator's `--usb-latency-ms`, FTDI as in the U2D2) at the factory Return Delay Time: 16 ms
 //! (the Linux default) and 1 ms (after `landing-gear latency --fix`), the loop rate a laptop gets.
 
@@ -18,12 +19,27 @@ use landing_gear::config::DaemonConfig;
 use landing_gear::daemon::{Daemon, NoObserver};
 use landing_gear::health::LinkHealth;
 use landing_gear::land::DEFAULT_SIM_CONFIG;
+use landing_gear::transport::open_serial;
 use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_memory, ServeConfig};
+use landing_gear_hil::serve::{start_memory, start_pty, PtyLinks, ServeConfig};
 use landing_gear_protocol::link::{Arrangement, Pacing};
 
-fn bench_cycle(c: &mut Criterion, return_delay_us: u32, usb_latency_ms: Option<u32>) {
+/// Which wire the daemon and the simulator meet on.
+#[derive(Clone, Copy, PartialEq)]
+enum BenchWire {
+    /// In-memory links, the simulator on its own thread.
+    Memory,
+    /// The simulator's kernel ptys, opened by the daemon as serial ports (as `run` does).
+    Ptys,
+}
+
+fn bench_cycle(
+    c: &mut Criterion,
+    wire: BenchWire,
+    return_delay_us: u32,
+    usb_latency_ms: Option<u32>,
+) {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -39,7 +55,6 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32, usb_latency_ms: Option<u
         usb_latency_ms,
         ..ServeConfig::default()
     };
-    let (sim, host) = start_memory(board, &serve).expect("simulator");
     let mut config =
         DaemonConfig::from_toml_str(DEFAULT_SIM_CONFIG, "config/sim.toml").expect("config");
     config.bus.read_budget_us = 20_000;
@@ -51,12 +66,58 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32, usb_latency_ms: Option<u
     }
     // The same wire work per cycle as the firmware's loop: one goal SYNC_WRITE, eight reads.
     config.bus.repeat_goals = false;
-    let health = Arc::new(LinkHealth::new());
-    let (Some(bus), Some(tel)) = (host.bus, host.telemetry) else {
-        panic!("split links expected");
+    let usb = usb_latency_ms.map_or(String::new(), |ms| format!(", USB latency timer {ms} ms"));
+    let over = if wire == BenchWire::Ptys {
+        ", ptys"
+    } else {
+        ""
     };
-    let mut daemon =
-        Daemon::new(bus, tel, config.clone(), Pacing::Realtime, health).expect("daemon");
+    let name = format!("daemon cycle, bus timing, return delay {return_delay_us} us{usb}{over}");
+    match wire {
+        BenchWire::Memory => {
+            let (sim, host) = start_memory(board, &serve).expect("simulator");
+            let (Some(bus), Some(tel)) = (host.bus, host.telemetry) else {
+                panic!("split links expected");
+            };
+            measure(c, &rt, &name, bus, tel, &config, return_delay_us);
+            drop(sim);
+        }
+        BenchWire::Ptys => {
+            let sim = start_pty(board, &serve, &PtyLinks::default()).expect("simulator");
+            let ports = sim.ports().clone();
+            let (bus, tel) = rt.block_on(async {
+                let open = |p: &Option<landing_gear_hil::serve::ServedPort>| {
+                    let path = p.as_ref().expect("split ptys").open_path().to_owned();
+                    open_serial(path, config.link.baud, false)
+                        .expect("open pty")
+                        .stream
+                };
+                (open(&ports.bus), open(&ports.telemetry))
+            });
+            measure(c, &rt, &name, bus, tel, &config, return_delay_us);
+            drop(sim);
+        }
+    }
+}
+
+/// Starts the daemon on `bus` and `tel`, sets the servos' Return Delay Time and measures one
+/// cycle.
+fn measure<B, T>(
+    c: &mut Criterion,
+    rt: &tokio::runtime::Runtime,
+    name: &str,
+    bus: B,
+    tel: T,
+    config: &DaemonConfig,
+    return_delay_us: u32,
+) where
+    B: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
+    T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
+{
+    let health = Arc::new(LinkHealth::new());
+    let mut daemon = rt.block_on(async {
+        Daemon::new(bus, tel, config.clone(), Pacing::Realtime, health).expect("daemon")
+    });
     rt.block_on(async {
         daemon.startup(false).await.expect("startup");
         daemon.start_telemetry().await.expect("telemetry");
@@ -80,19 +141,18 @@ fn bench_cycle(c: &mut Criterion, return_delay_us: u32, usb_latency_ms: Option<u
         tokio::time::sleep(Duration::from_millis(100)).await;
     });
     let mut observer = NoObserver;
-    let usb = usb_latency_ms.map_or(String::new(), |ms| format!(", USB latency timer {ms} ms"));
-    c.bench_function(
-        &format!("daemon cycle, bus timing, return delay {return_delay_us} us{usb}"),
-        |b| b.iter(|| rt.block_on(daemon.cycle(&mut observer)).expect("cycle")),
-    );
-    drop(sim);
+    c.bench_function(name, |b| {
+        b.iter(|| rt.block_on(daemon.cycle(&mut observer)).expect("cycle"))
+    });
 }
 
 fn cycles(c: &mut Criterion) {
-    bench_cycle(c, 500, None);
-    bench_cycle(c, 0, None);
-    bench_cycle(c, 500, Some(16));
-    bench_cycle(c, 500, Some(1));
+    bench_cycle(c, BenchWire::Memory, 500, None);
+    bench_cycle(c, BenchWire::Memory, 0, None);
+    bench_cycle(c, BenchWire::Ptys, 500, None);
+    bench_cycle(c, BenchWire::Ptys, 0, None);
+    bench_cycle(c, BenchWire::Memory, 500, Some(16));
+    bench_cycle(c, BenchWire::Memory, 500, Some(1));
 }
 
 criterion_group! {

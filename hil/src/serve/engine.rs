@@ -49,8 +49,9 @@ struct LinkPath {
 enum Pass {
     /// The run is over.
     Exit(SimExit),
-    /// Wait for input or this long (`None`: for input only; zero: go round at once).
-    Wait(Option<Duration>),
+    /// Wait for input or this long (`None`: for input only; zero: go round at once); `true`
+    /// when the wake-up is a byte falling due on the wire, whose time should be kept to the µs.
+    Wait(Option<Duration>, bool),
 }
 
 pub(crate) struct Engine<B: ServedBoard, W: Wire> {
@@ -162,8 +163,8 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         loop {
             match self.pass(&mut next_tick)? {
                 Pass::Exit(exit) => return Ok(exit),
-                Pass::Wait(Some(Duration::ZERO)) => {}
-                Pass::Wait(timeout) => self.wire.wait(timeout)?,
+                Pass::Wait(Some(Duration::ZERO), _) => {}
+                Pass::Wait(timeout, precise) => self.wire.wait(timeout, precise)?,
             }
         }
     }
@@ -192,6 +193,7 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
             }
             Pacing::Lockstep => None,
         };
+        let mut precise = false;
         for due in [
             self.host.outbound.next_due_us(),
             self.bus.as_ref().and_then(|b| b.outbound.next_due_us()),
@@ -199,11 +201,15 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         .into_iter()
         .flatten()
         {
+            if wake_at.is_none_or(|w| due <= w) {
+                precise = true;
+            }
             wake_at = Some(wake_at.map_or(due, |w| w.min(due)));
         }
         let now = self.wall_us();
         Ok(Pass::Wait(
             wake_at.map(|w| Duration::from_micros(w.saturating_sub(now))),
+            precise,
         ))
     }
 
@@ -532,8 +538,8 @@ impl<B: ServedBoard> Engine<B, super::wire::MemoryWire> {
         loop {
             match self.pass(&mut next_tick)? {
                 Pass::Exit(exit) => return Ok(exit),
-                Pass::Wait(Some(Duration::ZERO)) => tokio::task::yield_now().await,
-                Pass::Wait(timeout) => self.wire.wait_async(timeout).await,
+                Pass::Wait(Some(Duration::ZERO), _) => tokio::task::yield_now().await,
+                Pass::Wait(timeout, _) => self.wire.wait_async(timeout).await,
             }
         }
     }

@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 /// Bytes a direction holds before further writes are dropped (like a pty's input queue).
 pub const MEMORY_LINK_CAPACITY: usize = 64 * 1024;
 
-/// The last stretch of a timed wait is spun, not slept (see [`Doorbell::wait`]).
-const SPIN_BELOW: Duration = Duration::from_micros(200);
+/// The last stretch of a precise timed wait is spun, not slept (see [`Doorbell::wait`]).
+pub(crate) const SPIN_BELOW: Duration = Duration::from_micros(200);
 
 /// A wake-up signal shared by everything that should rouse the serving loop.
 #[derive(Debug, Default)]
@@ -42,7 +42,8 @@ impl Doorbell {
     }
 
     /// Waits until rung (consuming the ring) or until `timeout` passes; `None` waits indefinitely.
-    pub(crate) fn wait(&self, timeout: Option<Duration>) {
+    /// With `precise`, the last [`SPIN_BELOW`] before the deadline is spun rather than slept.
+    pub(crate) fn wait(&self, timeout: Option<Duration>, precise: bool) {
         let deadline = timeout.map(|t| Instant::now() + t);
         let mut rung = lock(&self.rung);
         while !*rung {
@@ -53,7 +54,8 @@ impl Doorbell {
                     if now >= d {
                         break;
                     }
-                    if d - now <= SPIN_BELOW {
+                    let spin = if precise { SPIN_BELOW } else { Duration::ZERO };
+                    if precise && d - now <= spin {
                         // A timed sleep wakes 50-100 µs late (the kernel's timer slack and the
                         // wake-up), as long as a whole reply takes at 1 Mbps: with bus timing
                         // that would be charged to every transaction. So sleep until shortly
@@ -66,7 +68,7 @@ impl Doorbell {
                     }
                     rung = self
                         .cv
-                        .wait_timeout(rung, d - now - SPIN_BELOW)
+                        .wait_timeout(rung, d - now - spin)
                         .unwrap_or_else(|p| p.into_inner())
                         .0;
                 }

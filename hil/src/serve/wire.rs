@@ -23,8 +23,10 @@ pub(crate) enum Channel {
 
 /// The simulator's ends of its links.
 pub(crate) trait Wire: Send {
-    /// Blocks until input may be waiting, the stop bell rang, or `timeout` passed (`None`: no limit).
-    fn wait(&mut self, timeout: Option<Duration>) -> Result<(), ServeError>;
+    /// Blocks until input may be waiting, the stop bell rang, or `timeout` passed (`None`: no
+    /// limit). `precise`: the timeout is a byte's due time (bus timing), to be kept to the µs
+    /// rather than to the kernel's timer slack, at the cost of spinning its last stretch.
+    fn wait(&mut self, timeout: Option<Duration>, precise: bool) -> Result<(), ServeError>;
     /// Reads without blocking; 0 when nothing is waiting or the channel does not exist.
     fn read(&mut self, ch: Channel, buf: &mut [u8]) -> Result<usize, ServeError>;
     /// Writes without blocking; returns how many bytes the link took (the rest is lost, as on a UART).
@@ -96,7 +98,7 @@ impl PtyWire {
 }
 
 impl Wire for PtyWire {
-    fn wait(&mut self, timeout: Option<Duration>) -> Result<(), ServeError> {
+    fn wait(&mut self, timeout: Option<Duration>, precise: bool) -> Result<(), ServeError> {
         if self.last_sweep.elapsed() >= EXCLUSIVE_SWEEP {
             self.last_sweep = Instant::now();
             for pty in self.host.iter().chain(self.bus.as_ref()) {
@@ -120,14 +122,31 @@ impl Wire for PtyWire {
             PollFd::new(host, PollFlags::POLLIN),
             PollFd::new(bus, PollFlags::POLLIN),
         ];
-        let ts = timeout.map(TimeSpec::from_duration);
-        match nix::poll::ppoll(&mut fds, ts, None) {
-            Ok(_) | Err(Errno::EINTR) => {}
-            Err(e) => {
-                return Err(ServeError::Io {
-                    what: "ppoll on the ptys",
-                    source: e.into(),
-                })
+        let deadline = timeout.map(|t| Instant::now() + t);
+        loop {
+            // A precise wake-up sleeps until shortly before its time and polls the rest: a
+            // timed ppoll wakes 50-100 µs late, as long as a whole reply takes at 1 Mbps.
+            let remaining = deadline.map(|d| d.saturating_duration_since(Instant::now()));
+            let slice = match remaining {
+                Some(r) if precise => r.saturating_sub(super::memory::SPIN_BELOW),
+                other => other.unwrap_or(EXCLUSIVE_SWEEP),
+            };
+            let ready = match nix::poll::ppoll(&mut fds, Some(TimeSpec::from_duration(slice)), None)
+            {
+                Ok(n) => n > 0,
+                Err(Errno::EINTR) => true,
+                Err(e) => {
+                    return Err(ServeError::Io {
+                        what: "ppoll on the ptys",
+                        source: e.into(),
+                    })
+                }
+            };
+            if ready || !precise || remaining.is_none_or(|r| r.is_zero()) {
+                break;
+            }
+            if slice.is_zero() {
+                std::thread::yield_now();
             }
         }
         let woken = fds[0]
@@ -214,10 +233,10 @@ impl MemoryWire {
 }
 
 impl Wire for MemoryWire {
-    fn wait(&mut self, timeout: Option<Duration>) -> Result<(), ServeError> {
+    fn wait(&mut self, timeout: Option<Duration>, precise: bool) -> Result<(), ServeError> {
         let pending = self.host.iter().chain(&self.bus).any(|l| l.available() > 0);
         if !pending {
-            self.bell.wait(timeout);
+            self.bell.wait(timeout, precise);
         }
         Ok(())
     }
