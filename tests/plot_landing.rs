@@ -150,3 +150,81 @@ fn an_empty_recording_has_nothing_to_plot() {
     assert!(matches!(err, RecordError::NoData { .. }), "{err}");
     assert!(err.to_string().contains("empty.mcap"));
 }
+
+/// Lands `scenario` over the memory wire with `--record`, plots the file to SVG with
+/// `landing-gear plot` and returns the SVG's text lines (plotters writes each text on a line
+/// of its own, so a legend entry is a whole line).
+fn land_and_plot_svg(dir: &support::Scratch, name: &str, scenario: &str) -> Vec<String> {
+    const BIN: &str = env!("CARGO_BIN_EXE_landing-gear");
+    let mcap = dir.join(format!("{name}.mcap"));
+    let svg = dir.join(format!("{name}.svg"));
+    let land = std::process::Command::new(BIN)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "land",
+            "--wire",
+            "memory",
+            "--scenario",
+            scenario,
+            "--record",
+        ])
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    assert!(
+        land.status.success(),
+        "land {scenario}: {}",
+        String::from_utf8_lossy(&land.stderr)
+    );
+    let plot = std::process::Command::new(BIN)
+        .arg("plot")
+        .arg(&mcap)
+        .arg("-o")
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(
+        plot.status.success(),
+        "plot {scenario}: {}",
+        String::from_utf8_lossy(&plot.stderr)
+    );
+    std::fs::read_to_string(&svg)
+        .unwrap()
+        .lines()
+        .map(|l| l.trim().to_owned())
+        .collect()
+}
+
+#[test]
+fn a_two_legged_recording_plots_only_lf_and_rf() {
+    let dir = support::scratch("plot-legs");
+    let has = |lines: &[String], text: &str| lines.iter().any(|l| l == text);
+
+    // The planar gear's recorded config says `legs = 2`: LF and RF in both leg panels' legends,
+    // no LB or RB anywhere.
+    let planar = land_and_plot_svg(&dir, "planar", "config/scenarios/planar_step11.toml");
+    for text in ["FSR LF", "FSR RF", "LF", "RF"] {
+        assert!(has(&planar, text), "planar SVG lacks {text:?}");
+    }
+    for text in ["FSR LB", "FSR RB", "LB", "RB"] {
+        assert!(!has(&planar, text), "planar SVG draws absent leg {text:?}");
+    }
+    let d = plot::load(&dir.join("planar.mcap")).unwrap();
+    assert_eq!(d.absent_legs, [false, false, true, true]);
+    assert!(d.fsr[2].is_empty() && d.hip_foot_mm[3].is_empty());
+    assert!(!d.fsr[0].is_empty() && !d.hip_foot_mm[1].is_empty());
+
+    // A four-legged landing keeps all four.
+    let four = land_and_plot_svg(&dir, "flat", "flat");
+    for leg in ["LF", "RF", "LB", "RB"] {
+        assert!(
+            has(&four, &format!("FSR {leg}")),
+            "flat SVG lacks FSR {leg}"
+        );
+        assert!(has(&four, leg), "flat SVG lacks {leg}");
+    }
+    assert_eq!(
+        plot::load(&dir.join("flat.mcap")).unwrap().absent_legs,
+        [false; 4]
+    );
+}

@@ -6,6 +6,13 @@
 //! the contact threshold and the force set-point as dashed lines; the four hip-foot
 //! z-distances from the encoders (mm). Titled with the test name and scenario from the file's
 //! metadata. Text uses the DejaVu fonts compiled into the binary, so no system font is needed.
+//!
+//! Only the legs the gear has are drawn: a recording whose `config` metadata says
+//! `[controller] legs = 2` (the planar two-legged gear) shows LF and RF alone, in the colours and
+//! legend entries of the four-legged figure. The recorded arrays keep four entries either way,
+//! and the absent legs' slots hold whatever the unfitted sensors read, so the leg count is taken
+//! from the configuration, not guessed from the data; a file without it (older recordings) is
+//! drawn with four legs.
 
 use std::io::Write;
 use std::ops::Range;
@@ -23,7 +30,7 @@ use super::messages::{
     LEG_NAMES,
 };
 use super::reader::{Catalog, Item, RecordScan};
-use super::recorder::METADATA_TEST;
+use super::recorder::{METADATA_CONFIG, METADATA_TEST};
 
 /// FSR contact threshold drawn when the file does not say (firmware, thesis App. C).
 pub const DEFAULT_FSR_THRESHOLD: f64 = 300.0;
@@ -91,6 +98,27 @@ pub struct PlotData {
     pub fsr_setpoint: f64,
     /// End of the time axis, s.
     pub t_end_s: f64,
+    /// Legs not fitted, by leg index (LF, RF, LB, RB): LB and RB when the recorded daemon
+    /// configuration has `[controller] legs = 2`, none otherwise. Their series are left empty
+    /// and they get no legend entry.
+    pub absent_legs: [bool; 4],
+}
+
+/// The legs a recorded daemon configuration (`config` metadata, key `toml`) says are absent.
+///
+/// Read as plain TOML rather than as a [`crate::config::DaemonConfig`] so that the
+/// configuration of an older build, which today's schema might refuse, still plots; a missing
+/// or unreadable `legs` means the four-legged gear, the only one older builds had.
+fn absent_legs_of(config_toml: &str) -> [bool; 4] {
+    let legs = toml::from_str::<toml::Table>(config_toml)
+        .ok()
+        .and_then(|t| t.get("controller")?.get("legs")?.as_integer());
+    if legs == Some(2) {
+        // The two-legged gear uses the LF and RF slots (`DaemonConfig::absent_servos`).
+        [false, false, true, true]
+    } else {
+        [false; 4]
+    }
 }
 
 fn json_err(path: &Path, topic: &str, source: serde_json::Error) -> RecordError {
@@ -110,8 +138,10 @@ pub fn load(path: &Path) -> Result<PlotData, RecordError> {
     let mut t0: Option<u64> = None;
     let mut threshold = None;
     let mut setpoint = None;
-    // Fallback marks from the controller state, for files without /events.
-    let (mut st_first, mut st_all, mut st_lock) = (None, None, None);
+    // Fallback marks from the controller state, for files without /events. "All down" is
+    // kept both for four legs and for LF + RF alone, because the leg count may only be known
+    // once the `config` metadata has been read.
+    let (mut st_first, mut st_all, mut st_front, mut st_lock) = (None, None, None, None);
     for item in scan.by_ref() {
         let item = item?;
         catalog.note(&item);
@@ -136,6 +166,12 @@ pub fn load(path: &Path) -> Result<PlotData, RecordError> {
                 setpoint = entries
                     .get("fsr_setpoint")
                     .and_then(|v| v.trim().parse().ok());
+                continue;
+            }
+            Item::Metadata(name, entries) if name == METADATA_CONFIG => {
+                if let Some(toml) = entries.get("toml") {
+                    d.absent_legs = absent_legs_of(toml);
+                }
                 continue;
             }
             Item::Message(m) => m,
@@ -195,6 +231,9 @@ pub fn load(path: &Path) -> Result<PlotData, RecordError> {
                 if c.touched.iter().all(|&b| b) {
                     st_all.get_or_insert(t);
                 }
+                if c.touched.iter().take(2).all(|&b| b) {
+                    st_front.get_or_insert(t);
+                }
                 if c.stage == Stage::Locked {
                     st_lock.get_or_insert(t);
                 }
@@ -205,8 +244,16 @@ pub fn load(path: &Path) -> Result<PlotData, RecordError> {
     if d.fsr.iter().all(Vec::is_empty) {
         d.fsr = raw_fsr;
     }
+    // An absent leg's slot holds what an unfitted sensor reads (the simulator's no-load FSR
+    // count, a retracted hip-foot height): dropped so it neither shows nor stretches an axis.
+    let legs = d.fsr.iter_mut().zip(d.hip_foot_mm.iter_mut());
+    for ((fsr, hip_foot), _) in legs.zip(d.absent_legs).filter(|(_, absent)| *absent) {
+        fsr.clear();
+        hip_foot.clear();
+    }
+    let two_legged = d.absent_legs == [false, false, true, true];
     d.first_touchdown_s = d.first_touchdown_s.or(st_first);
-    d.all_down_s = d.all_down_s.or(st_all);
+    d.all_down_s = d.all_down_s.or(if two_legged { st_front } else { st_all });
     d.lock_s = d.lock_s.or(st_lock);
     d.fsr_threshold = threshold.unwrap_or(DEFAULT_FSR_THRESHOLD);
     d.fsr_setpoint = setpoint.unwrap_or(DEFAULT_FSR_SETPOINT);
@@ -546,6 +593,17 @@ fn draw_panel<DB: DrawingBackend>(
     draw_legend(&legend_area, &p.keys, px(17.0))
 }
 
+/// The lines of the fitted legs' `series`, each in its leg's colour.
+fn leg_lines<'a>(series: &'a [Series; 4], absent: &[bool; 4]) -> Vec<(&'a Series, RGBColor)> {
+    series
+        .iter()
+        .zip(LEG_COLOURS)
+        .zip(absent)
+        .filter(|(_, &a)| !a)
+        .map(|(line, _)| line)
+        .collect()
+}
+
 /// Draws the figure on any plotters backend.
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) -> DrawResult<()> {
     fonts()?;
@@ -571,11 +629,15 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) -> Draw
     }
     let areas = body.split_evenly((4, 1));
 
+    // A leg keeps its colour and name whether or not the others are drawn, so a two-legged
+    // figure reads like the four-legged one (LF blue, RF orange).
     let leg_keys = |prefix: &str| -> Vec<Key> {
         LEG_NAMES
             .iter()
             .zip(LEG_COLOURS)
-            .map(|(n, c)| key(format!("{prefix}{n}"), c, false))
+            .zip(&d.absent_legs)
+            .filter(|(_, &absent)| !absent)
+            .map(|((n, c), _)| key(format!("{prefix}{n}"), c, false))
             .collect()
     };
     let mut fsr_keys = leg_keys("FSR ");
@@ -616,7 +678,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) -> Draw
             heading: "Foot pressure (FSR)",
             y_desc: "FSR reading (ADC counts)",
             y: y_range(d.fsr.iter(), &[0.0, d.fsr_threshold, d.fsr_setpoint], 100.0),
-            lines: d.fsr.iter().zip(LEG_COLOURS).collect(),
+            lines: leg_lines(&d.fsr, &d.absent_legs),
             hlines: vec![(d.fsr_setpoint, SETPOINT), (d.fsr_threshold, THRESHOLD)],
             keys: fsr_keys,
             marks_labelled: false,
@@ -625,7 +687,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) -> Draw
             heading: "Hip-foot z-distance (encoders)",
             y_desc: "Hip-foot distance (mm)",
             y: y_range(d.hip_foot_mm.iter(), &[], 20.0),
-            lines: d.hip_foot_mm.iter().zip(LEG_COLOURS).collect(),
+            lines: leg_lines(&d.hip_foot_mm, &d.absent_legs),
             hlines: vec![],
             keys: leg_keys(""),
             marks_labelled: false,
