@@ -165,6 +165,9 @@ pub struct LandSummary {
     pub seed: u64,
     /// Lockstep or realtime.
     pub clock: String,
+    /// Legs the daemon's configuration declares (`[controller] legs`: 4, or 2 for the planar
+    /// gear); the per-leg arrays keep four entries, of which the first `legs` are the gear's.
+    pub legs: u8,
     /// Whether the landing locked.
     pub locked: bool,
     /// Per-leg touchdown times (s, board time), leg order LF, RF, LB, RB.
@@ -308,7 +311,19 @@ impl LandSummary {
             self.seed,
             if self.locked { "LOCKED" } else { "NOT LOCKED" }
         );
-        let legs = ["LF", "RF", "LB", "RB"];
+        // Only the gear's own legs: a two-legged gear has no LB/RB to report (0 = unknown: all).
+        let n = match usize::from(self.legs) {
+            0 => 4,
+            n => n.min(4),
+        };
+        let legs = &["LF", "RF", "LB", "RB"][..n];
+        let per_leg = |f: &[f64; 4], digits: usize| -> String {
+            legs.iter()
+                .zip(f)
+                .map(|(l, v)| format!("{l} {v:.digits$}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         let td: Vec<String> = legs
             .iter()
             .zip(self.touchdown_s.iter())
@@ -336,22 +351,14 @@ impl LandSummary {
             self.true_final_pitch_deg
         );
         if let Some(f) = self.fsr_at_lock {
-            let _ = writeln!(
-                s,
-                "  FSR at lock    LF {:.0}, RF {:.0}, LB {:.0}, RB {:.0} counts",
-                f[0], f[1], f[2], f[3]
-            );
+            let _ = writeln!(s, "  FSR at lock    {} counts", per_leg(&f, 0));
         }
         if let Some(f) = self.foot_forces_at_lock_n {
-            let _ = writeln!(
-                s,
-                "  forces at lock LF {:.2}, RF {:.2}, LB {:.2}, RB {:.2} N (true)",
-                f[0], f[1], f[2], f[3]
-            );
+            let _ = writeln!(s, "  forces at lock {} N (true)", per_leg(&f, 2));
         }
         let _ = writeln!(
             s,
-            "  truth          CoM height {:.3} m, drift {:.3} m, max foot slip {:.4} m, feet loaded {}/4, body contact {}",
+            "  truth          CoM height {:.3} m, drift {:.3} m, max foot slip {:.4} m, feet loaded {}/{n}, body contact {}",
             self.com_height_m,
             self.horizontal_drift_m,
             self.max_foot_slip_m,
@@ -887,6 +894,7 @@ pub async fn land_with(
             controller: law_name(law).to_owned(),
             rate_hz,
             seed: plan.seed,
+            legs: config.controller.legs,
             clock: if opts.realtime {
                 "realtime"
             } else {

@@ -62,7 +62,16 @@ fn step8_pd_locks_level() {
 
 #[test]
 fn step11_pd_locks_level() {
-    assert_in_step_band(&land_planar("planar_step11", AttitudeLaw::Pd));
+    let s = land_planar("planar_step11", AttitudeLaw::Pd);
+    assert_in_step_band(&s);
+    // The summary speaks of the gear's two legs only: no LB/RB, two feet to load.
+    assert_eq!(s.legs, 2);
+    let text = s.to_text();
+    assert!(!text.contains("LB") && !text.contains("RB"), "{text}");
+    assert!(
+        text.contains("FSR at lock    LF ") && text.contains("/2, body contact"),
+        "{text}"
+    );
 }
 
 #[test]
