@@ -661,30 +661,6 @@ impl Plant {
         )
     }
 
-    /// Thrust magnitude along body z (eq. 3.55) at time `time` for CoM vertical velocity `zdot`,
-    /// within `0..=max_lift_ratio * m g`.
-    fn thrust_magnitude(&self, t: &Thrust, time: f64, zdot: f64) -> f64 {
-        let scale = match self.rig_state.touchdown_time {
-            None => 1.0,
-            Some(t0) if t.release_time > 0.0 => (1.0 - (time - t0) / t.release_time).max(0.0),
-            Some(_) => 0.0,
-        };
-        let weight = self.model.m_total * self.params.gravity;
-        let lift = t.gain * (t.descent_rate - zdot) + weight;
-        (scale * lift).clamp(0.0, t.max_lift_ratio * weight)
-    }
-
-    /// Joint torques from the end stops and the extra joint friction.
-    fn passive_joint_torque(&self, q: f64, qd: f64) -> f64 {
-        let l = &self.params.legs;
-        let mut tau = -l.joint_damping * qd;
-        let over = q.abs() - l.stop_angle;
-        if over > 0.0 {
-            tau -= q.signum() * l.stop_stiffness * over + l.stop_damping * qd;
-        }
-        tau
-    }
-
     /// Time derivative of state `s` under `joint_torque`. Contact anchors are those of the last
     /// committed step (a stage may re-anchor its own copy). `None` if the equations are singular.
     fn evaluate(&self, s: &State, joint_torque: &[[f64; 2]; 4]) -> Option<Evaluation> {
@@ -721,7 +697,7 @@ impl Plant {
             }
             for (j, &tau) in torque.iter().enumerate() {
                 let tau = if tau.is_finite() { tau } else { 0.0 };
-                eq.q_q[leg][j] += tau + self.passive_joint_torque(s.q[leg][j], s.qd[leg][j]);
+                eq.q_q[leg][j] += tau + self.params.legs.passive_torque(s.q[leg][j], s.qd[leg][j]);
             }
         }
         eq.finish(&self.model);
@@ -752,7 +728,12 @@ impl Plant {
                 let legs = leg_kinematics_of(&self.model, s);
                 let (com, com_rate) = dynamics::centre_of_mass(&self.model, &legs);
                 let zdot = Self::point_velocity(s, &com, &com_rate).z;
-                thrust = self.thrust_magnitude(&t, s.time, zdot);
+                thrust = t.magnitude(
+                    self.rig_state.touchdown_time,
+                    s.time,
+                    zdot,
+                    self.model.m_total * self.params.gravity,
+                );
                 eq.add_com_force(&self.model, &legs, &com, &(Vector3::z() * thrust));
                 if let Some(hold) = &t.hold {
                     let (roll, pitch, _) = s.orientation.euler_angles();

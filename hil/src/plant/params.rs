@@ -119,6 +119,19 @@ pub struct LegParams {
     pub stop_damping: f64,
 }
 
+impl LegParams {
+    /// Joint torque (N m) from the end stops and the extra joint friction at angle `q` and rate
+    /// `qd`: both plants' joints.
+    pub fn passive_torque(&self, q: f64, qd: f64) -> f64 {
+        let mut tau = -self.joint_damping * qd;
+        let over = q.abs() - self.stop_angle;
+        if over > 0.0 {
+            tau -= q.signum() * self.stop_stiffness * over + self.stop_damping * qd;
+        }
+        tau
+    }
+}
+
 /// Foot-ground contact (eq. 3.58-3.61).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

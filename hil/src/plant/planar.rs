@@ -45,7 +45,7 @@ use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 
 use super::contact::{body_point_force, FootContact};
 use super::params::PlantParams;
-use super::rig::{Rig, Thrust};
+use super::rig::Rig;
 use super::terrain::Terrain;
 use super::{GroundTruth, InitialState, PlantError};
 
@@ -472,29 +472,6 @@ impl PlanarPlant {
         (self.q.into(), self.qd.into())
     }
 
-    /// Thesis eq. 3.55 along body z at the CoM, faded after the first ground contact and bounded
-    /// (the 3-D plant's rule, `hil/src/plant/mod.rs`).
-    fn thrust_magnitude(&self, t: &Thrust, time: f64, zdot: f64) -> f64 {
-        let scale = match self.touchdown_time {
-            None => 1.0,
-            Some(t0) if t.release_time > 0.0 => (1.0 - (time - t0) / t.release_time).max(0.0),
-            Some(_) => 0.0,
-        };
-        let weight = self.model.total_mass() * self.params.gravity;
-        let lift = t.gain * (t.descent_rate - zdot) + weight;
-        (scale * lift).clamp(0.0, t.max_lift_ratio * weight)
-    }
-
-    fn passive_joint_torque(&self, q: f64, qd: f64) -> f64 {
-        let l = &self.params.legs;
-        let mut tau = -l.joint_damping * qd;
-        let over = q.abs() - l.stop_angle;
-        if over > 0.0 {
-            tau -= q.signum() * l.stop_stiffness * over + l.stop_damping * qd;
-        }
-        tau
-    }
-
     /// Accelerations at (q, qd, time) under `torque`; the foot contacts are `feet` (a copy per
     /// RK4 stage, the committed one at the end of a step).
     fn evaluate(
@@ -511,7 +488,7 @@ impl PlanarPlant {
         for leg in 0..PLANAR_LEGS {
             for (j, tau) in torque[leg].iter().enumerate() {
                 let c = 3 + 2 * leg + j;
-                f[c] += tau + self.passive_joint_torque(q[c], qd[c]);
+                f[c] += tau + self.params.legs.passive_torque(q[c], qd[c]);
             }
             let k = md.foot(q, qd, leg);
             let vel = k.jac * qd;
@@ -539,7 +516,12 @@ impl PlanarPlant {
         if let Rig::Thrust(t) = self.rig {
             let com = md.com(q, qd);
             let zdot = (com.jac * qd).y;
-            thrust = self.thrust_magnitude(&t, time, zdot);
+            thrust = t.magnitude(
+                self.touchdown_time,
+                time,
+                zdot,
+                self.model.total_mass() * self.params.gravity,
+            );
             // Along body z: u(θ + π) = (-sin θ, cos θ).
             let dir = u(q[2] + std::f64::consts::PI);
             f += com.jac.transpose() * (dir * thrust);

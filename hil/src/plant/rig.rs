@@ -54,6 +54,21 @@ pub struct Thrust {
     pub hold: Option<AttitudeHold>,
 }
 
+impl Thrust {
+    /// Lift along body z (eq. 3.55) at time `time` for CoM vertical velocity `zdot` and weight
+    /// `weight` (N): faded linearly over `release_time` from the first ground contact at
+    /// `touchdown` (none yet: full), bounded to `0..=max_lift_ratio * weight`. Both plants use it.
+    pub fn magnitude(&self, touchdown: Option<f64>, time: f64, zdot: f64, weight: f64) -> f64 {
+        let scale = match touchdown {
+            None => 1.0,
+            Some(t0) if self.release_time > 0.0 => (1.0 - (time - t0) / self.release_time).max(0.0),
+            Some(_) => 0.0,
+        };
+        let lift = self.gain * (self.descent_rate - zdot) + weight;
+        (scale * lift).clamp(0.0, self.max_lift_ratio * weight)
+    }
+}
+
 /// The helicopter holding its attitude level with the cyclic (thesis chapter 8 names a more
 /// realistic helicopter model as future work): a PD moment on roll and pitch, each bounded by
 /// what tilting the lift by `max_cyclic_rad` about a rotor head `hub_height` above the CoM can
