@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::faults::FaultConfig;
-use landing_gear_hil::plant::GroundTruth;
+use landing_gear_hil::plant::{GroundTruth, Integrator};
 use landing_gear_hil::scenario::{PlantModel, Scenario};
 use landing_gear_hil::serve::{self, PtyLinks, ServeConfig, ServeError, SimHandle};
 use landing_gear_protocol::link::{Arrangement, Pacing};
@@ -106,6 +106,28 @@ pub struct LandOptions {
     pub settle_after_lock: Duration,
     /// What connects the daemon to the simulator.
     pub wire: Wire,
+    /// Plant integrator override (the scenario's `[plant] integrator`).
+    pub integrator: Option<Integrator>,
+}
+
+/// `--integrator` of `land` and `sweep`: the plant's integration scheme. Leapfrog keeps RK4's
+/// energy bound with half its evaluations (`hil/tests/plant_integrators.rs`); a landing differs
+/// seed by seed about as much as RK4 at 1 ms differs from RK4 at 0.5 ms (README, Benchmarks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum IntegratorArg {
+    /// Classical RK4 at 1 ms (the reference; the plant files' default).
+    Rk4,
+    /// Leapfrog with contact sub-steps: about twice the landings per second.
+    Leapfrog,
+}
+
+impl From<IntegratorArg> for Integrator {
+    fn from(a: IntegratorArg) -> Integrator {
+        match a {
+            IntegratorArg::Rk4 => Integrator::Rk4,
+            IntegratorArg::Leapfrog => Integrator::Leapfrog,
+        }
+    }
 }
 
 /// What connects the daemon to the simulator in `land`.
@@ -148,6 +170,7 @@ impl Default for LandOptions {
             faults: None,
             settle_after_lock: Duration::from_secs(1),
             wire: Wire::Ptys,
+            integrator: None,
         }
     }
 }
@@ -742,7 +765,10 @@ pub struct LandPlan {
 impl LandOptions {
     /// Loads and checks the scenario and daemon configuration, applying overrides.
     pub fn plan(&self) -> Result<LandPlan, LandError> {
-        let scenario = Scenario::resolve(&self.scenario)?;
+        let mut scenario = Scenario::resolve(&self.scenario)?;
+        if let Some(integrator) = self.integrator {
+            scenario.set_integrator(integrator)?;
+        }
         // Without --config, a scenario's `daemon_config` (e.g. the planar scenarios name
         // config/sim_planar.toml) wins over the built-in config/sim.toml.
         let path = self

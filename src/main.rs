@@ -118,6 +118,9 @@ struct LandArgs {
     /// a task on the daemon's one thread (same daemon, same bytes; no kernel, no thread switch).
     #[arg(long, value_enum, default_value = "ptys")]
     wire: WireArg,
+    /// Plant integrator (default: the scenario's plant file, RK4 for the built-in sets).
+    #[arg(long, value_enum)]
+    integrator: Option<landing_gear::land::IntegratorArg>,
     #[command(flatten)]
     mavlink: landing_gear::mavlink_link::MavlinkArgs,
     #[command(flatten)]
@@ -196,6 +199,7 @@ fn land(args: LandArgs) -> ExitCode {
             WireArg::Ptys => Wire::Ptys,
             WireArg::Memory => Wire::Memory,
         },
+        integrator: args.integrator.map(Into::into),
     };
     let plan = match opts.plan() {
         Ok(p) => p,
@@ -398,6 +402,7 @@ fn main() -> ExitCode {
             note: None,
             plot: None,
             wire: WireArg::Ptys,
+            integrator: None,
             mavlink: Default::default(),
             live: Default::default(),
         })

@@ -17,13 +17,14 @@ use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use landing_gear_hil::plant::Integrator;
 use landing_gear_hil::scenario::{Scenario, ScenarioError};
 use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::AttitudeLaw;
-use crate::land::{land, LandOptions, LandPlan, LandSummary, Wire};
+use crate::land::{land, IntegratorArg, LandOptions, LandPlan, LandSummary, Wire};
 
 /// Most values one `--vary` key may take.
 pub const MAX_VALUES_PER_KEY: usize = 10_000;
@@ -248,6 +249,9 @@ pub struct SweepDef {
     pub vary: Vec<Vary>,
     /// Seeds, innermost.
     pub seeds: Vec<u64>,
+    /// Plant integrator override (`--integrator`); absent in files of sweeps without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub integrator: Option<Integrator>,
 }
 
 impl SweepDef {
@@ -307,6 +311,10 @@ pub struct SweepArgs {
     /// Run only the rows with `index % N == K - 1` (1 <= K <= N), e.g. one Slurm array task.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
+    /// Plant integrator (default: the scenario's plant file, RK4 for the built-in sets);
+    /// leapfrog lands about twice as fast.
+    #[arg(long, value_enum)]
+    pub integrator: Option<IntegratorArg>,
 }
 
 /// `sweep` subcommands.
@@ -354,6 +362,7 @@ impl SweepArgs {
                 .collect(),
             vary,
             seeds,
+            integrator: self.integrator.map(Into::into),
         })
     }
 }
@@ -398,6 +407,10 @@ fn varied(base: &Scenario, vary: &[Vary], values: &[f64]) -> Result<Scenario, Sw
         &format!("{} with {}", base.source_name, label.join(", ")),
     )?;
     s.base_dir = base.base_dir.clone();
+    // The file's text does not hold an `--integrator` override.
+    if let Some(integrator) = base.plant.integrator {
+        s.set_integrator(integrator)?;
+    }
     Ok(s)
 }
 
@@ -660,7 +673,10 @@ pub fn run_sweep(args: &SweepArgs) -> Result<SweepReport, SweepError> {
         None => (1, 1),
     };
     let def = args.definition()?;
-    let base = Scenario::resolve(&def.scenario)?;
+    let mut base = Scenario::resolve(&def.scenario)?;
+    if let Some(integrator) = def.integrator {
+        base.set_integrator(integrator)?;
+    }
     // Every grid point's scenario is built (and so validated) before the first landing.
     let mut points = Vec::new();
     let total = def.len();
@@ -680,6 +696,7 @@ pub fn run_sweep(args: &SweepArgs) -> Result<SweepReport, SweepError> {
     let template = LandOptions {
         scenario: def.scenario.clone(),
         wire: Wire::Memory,
+        integrator: def.integrator,
         ..LandOptions::default()
     }
     .plan()?;

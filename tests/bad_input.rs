@@ -702,6 +702,24 @@ fn table() -> Vec<Case> {
             2,
             "--jobs 0",
         ),
+        case(
+            "sweep",
+            "sweep --scenario flat --out {dir}/sw7 --integrator euler",
+            2,
+            "possible values: rk4, leapfrog",
+        ),
+        case(
+            "land",
+            "land --scenario flat --wire memory --integrator rk5",
+            2,
+            "possible values: rk4, leapfrog",
+        ),
+        case(
+            "land",
+            "land --scenario config/scenarios/planar_step11.toml --wire memory --integrator leapfrog",
+            2,
+            "the planar model integrates with RK4 only",
+        ),
     ]);
     t
 }

@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a test may panic on a broken set-up
 use std::path::{Path, PathBuf};
 
+use landing_gear::land::IntegratorArg;
 use landing_gear::sweep::{merge, run_sweep, SweepArgs};
 
 fn args(out: &Path, jobs: usize, shard: Option<&str>) -> SweepArgs {
@@ -19,6 +20,7 @@ fn args(out: &Path, jobs: usize, shard: Option<&str>) -> SweepArgs {
         seeds: "1..2".to_owned(),
         jobs,
         shard: shard.map(str::to_owned),
+        integrator: None,
     }
 }
 
@@ -82,10 +84,16 @@ fn shards_merged_equal_an_unsharded_run_and_a_rerun_skips_written_rows() {
     assert_eq!((resumed.ran, resumed.skipped), (7, 9));
     assert_eq!(results(&whole), text);
 
-    // Another sweep into the same directory is refused.
+    // Another sweep into the same directory is refused, also one with another integrator.
     let mut other = args(&whole, 1, None);
     other.seeds = "1..3".to_owned();
     assert_eq!(run_sweep(&other).expect_err("other sweep").exit_code(), 2);
+    let mut other = args(&whole, 1, None);
+    other.integrator = Some(IntegratorArg::Leapfrog);
+    assert_eq!(
+        run_sweep(&other).expect_err("other integrator").exit_code(),
+        2
+    );
     for d in [whole, a, b, c, merged] {
         let _ = std::fs::remove_dir_all(d);
     }
@@ -122,4 +130,29 @@ fn bad_keys_values_and_flags_are_usage_errors() {
         assert_eq!(e.exit_code(), 2, "{what}: {e}");
     }
     assert!(!out.join("results.csv").exists(), "no landing ran");
+}
+
+#[test]
+fn the_integrator_override_reaches_the_plant_and_is_part_of_the_sweep() {
+    let small = |out: &Path, integrator| SweepArgs {
+        vary: vec!["terrain.angle_deg=12".to_owned()],
+        controller: "pd".to_owned(),
+        seeds: "1".to_owned(),
+        integrator,
+        ..args(out, 1, None)
+    };
+    let (rk4, leap) = (scratch("rk4"), scratch("leapfrog"));
+    run_sweep(&small(&rk4, None)).expect("rk4 sweep");
+    run_sweep(&small(&leap, Some(IntegratorArg::Leapfrog))).expect("leapfrog sweep");
+    let def = std::fs::read_to_string(leap.join("sweep.json")).expect("sweep.json");
+    assert!(def.contains("\"integrator\": \"leapfrog\""), "{def}");
+    assert!(!std::fs::read_to_string(rk4.join("sweep.json"))
+        .expect("sweep.json")
+        .contains("integrator"));
+    // Same landing, another integrator: the summary fields (peaks, times) differ.
+    let row = |d: &Path| results(d).lines().nth(1).expect("one row").to_owned();
+    assert_ne!(row(&rk4), row(&leap));
+    for d in [rk4, leap] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }

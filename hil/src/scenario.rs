@@ -31,8 +31,8 @@ use serde::Deserialize;
 
 use crate::faults::FaultConfig;
 use crate::plant::{
-    kinematics, parse_toml, AnyPlant, AttitudeHold, ConfigError, InitialState, Patch, PlanarPlant,
-    Plant, PlantError, PlantParams, Pulley, Rig, Terrain, Thrust,
+    kinematics, parse_toml, AnyPlant, AttitudeHold, ConfigError, InitialState, Integrator, Patch,
+    PlanarPlant, Plant, PlantError, PlantParams, Pulley, Rig, Terrain, Thrust,
 };
 use crate::sensors::SensorConfig;
 
@@ -111,6 +111,10 @@ pub struct PlantSection {
     /// Which model: the 4-legged 3-D plant (default) or the 2-legged planar model.
     #[serde(default)]
     pub model: PlantModel,
+    /// Integrator instead of the parameter set's (`"rk4"`, `"leapfrog"`, ...; `land` and
+    /// `sweep --integrator` set it).
+    #[serde(default)]
+    pub integrator: Option<Integrator>,
 }
 
 /// `[plant] model`.
@@ -393,6 +397,7 @@ impl Scenario {
                 Err(self.invalid(section, key, "must be finite"))
             }
         };
+        self.check_integrator()?;
         if self.plant.model == PlantModel::Planar && self.rig.kind == RigKind::Pulley {
             return Err(self.invalid(
                 "rig",
@@ -566,8 +571,37 @@ impl Scenario {
         })
     }
 
-    /// The plant parameters named by `[plant] params`.
+    /// Sets `[plant] integrator` (what `land --integrator` and `sweep --integrator` do), checked
+    /// as in the file.
+    pub fn set_integrator(&mut self, integrator: Integrator) -> Result<(), ScenarioError> {
+        let before = self.plant.integrator.replace(integrator);
+        self.check_integrator()
+            .inspect_err(|_| self.plant.integrator = before)
+    }
+
+    /// The planar model has one integrator (RK4): another would be a key that does nothing.
+    fn check_integrator(&self) -> Result<(), ScenarioError> {
+        match self.plant.integrator {
+            Some(i) if self.plant.model == PlantModel::Planar && i != Integrator::Rk4 => Err(self
+                .invalid(
+                    "plant",
+                    "integrator",
+                    "the planar model integrates with RK4 only",
+                )),
+            _ => Ok(()),
+        }
+    }
+
+    /// The plant parameters named by `[plant] params`, with `[plant] integrator` if given.
     pub fn plant_params(&self) -> Result<PlantParams, ScenarioError> {
+        let mut params = self.named_plant_params()?;
+        if let Some(integrator) = self.plant.integrator {
+            params.integrator = integrator;
+        }
+        Ok(params)
+    }
+
+    fn named_plant_params(&self) -> Result<PlantParams, ScenarioError> {
         if let Some(p) = PlantParams::named(&self.plant.params) {
             return Ok(p);
         }

@@ -681,19 +681,22 @@ impl Plant {
         // One leg at a time: its kinematics, its share of the equations, its foot contact (on a
         // copy of the contact state: anchors move only when a step is committed).
         for (leg, torque) in joint_torque.iter().enumerate() {
-            let (lk, contact) = if committed {
-                (self.legs[leg], self.feet[leg])
+            // By reference: the committed kinematics (about 500 bytes a leg) is not copied.
+            let computed;
+            let (lk, force) = if committed {
+                let c = &self.feet[leg];
+                (&self.legs[leg], c.in_contact.then_some(c.force))
             } else {
-                let lk = dynamics::leg_kinematics(&self.model, leg, s.q[leg], s.qd[leg]);
+                computed = dynamics::leg_kinematics(&self.model, leg, s.q[leg], s.qd[leg]);
                 let mut contact = self.feet[leg];
-                let p = s.position + rot * lk.foot;
-                let vel = rot * (s.v + s.w.cross(&lk.foot) + lk.foot_dot);
+                let p = s.position + rot * computed.foot;
+                let vel = rot * (s.v + s.w.cross(&computed.foot) + computed.foot_dot);
                 contact.update(&self.params.foot_contact, &self.terrain, &p, &vel);
-                (lk, contact)
+                (&computed, contact.in_contact.then_some(contact.force))
             };
-            eq.add_leg(&self.model, leg, &lk);
-            if contact.in_contact {
-                eq.add_foot_force(leg, &lk, &rot.inverse_transform_vector(&contact.force));
+            eq.add_leg(&self.model, leg, lk);
+            if let Some(force) = force {
+                eq.add_foot_force(leg, lk, &rot.inverse_transform_vector(&force));
             }
             for (j, &tau) in torque.iter().enumerate() {
                 let tau = if tau.is_finite() { tau } else { 0.0 };
