@@ -111,8 +111,9 @@ pub struct LandOptions {
 }
 
 /// `--integrator` of `land` and `sweep`: the plant's integration scheme. Leapfrog keeps RK4's
-/// energy bound with half its evaluations (`hil/tests/plant_integrators.rs`); a landing differs
-/// seed by seed about as much as RK4 at 1 ms differs from RK4 at 0.5 ms (README, Benchmarks).
+/// energy bound with half its evaluations (`hil/tests/plant_integrators.rs`); its landings' true
+/// peaks differ from RK4's on average less than RK4's own do when its step is halved
+/// (`tests/plant_integrators.rs`, slope20 and steps12, seeds 1-5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum IntegratorArg {
     /// Classical RK4 at 1 ms (the reference; the plant files' default).
