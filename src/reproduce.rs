@@ -591,9 +591,14 @@ pub const CASES: &[Case] = &[
             "the daemon runs the lab's force law (App. C / 6.4.1: FSR counts, the untouched legs \
              extending at 0.04 m/s, the integral bounded at 0.08 m/s for the 0.1 m/s pulley); at \
              -0.5 m/s the touched leg cannot retract as fast as the body descends over the \
-             0.12 m steps, so it pivots on it until the last foot is down. The thesis' \
-             simulation ran Table 5-4's gains on forces in newtons, which the daemon does not \
-             have",
+             0.12 m steps, so it pivots on it until the last foot is down. The rig adds to it: \
+             eq. 3.55 keeps demanding -0.5 m/s on the ground, so the lift drops by C |zdot_d| \
+             (10 N, 29 % of the weight) as the first foot stops the body; ending the demand at \
+             the first contact lands it at 1.75 deg (seeds 1-5) but makes the planar 20 deg \
+             slope (SMC, 5.9 gains) limit-cycle at its stroke limit and walk 0.29 m downhill, \
+             so the rig keeps eq. 3.55 as written. The thesis' simulation ran Table 5-4's gains \
+             on forces in newtons and eq. 5.2 on degrees; converted (attitude 1.72 (m/s)/rad, \
+             force about 0.001 (m/s)/count) they tip the gear here at 20, 100 and 200 Hz",
         ),
     },
     Case {
@@ -679,7 +684,13 @@ pub const CASES: &[Case] = &[
         controller: AttitudeLaw::Pd,
         rig: "pulley",
         checks: LAB_SLOPE_PD,
-        known_cause: None,
+        known_cause: Some(
+            "the lock waits for the pitch, not the roll: on seed 4 the roll is inside the \
+             +-0.01 rad band from 6.75 s on (last touchdown 6.70 s), but the pitch rises to \
+             +0.042 rad as the weight comes onto the legs and the lab's stage-2 pitch gain \
+             (0.075 (m/s)/rad, 6.4.1) takes it below 0.01 rad only at 9.85 s; the lock follows \
+             1 s later, as the firmware's 20-cycle counter (App. C) would lock it too",
+        ),
     },
     Case {
         id: "c6-slope-smc",
