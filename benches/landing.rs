@@ -4,7 +4,8 @@
 //!
 //! Reported as time per landing; landings per second = 1 / that. The memory wire is also
 //! reported in CPU time of the one thread that runs it (`cpu`): on a machine shared with other
-//! work, wall time includes the time the scheduler gave to others, CPU time does not.
+//! work, wall time includes the time the scheduler gave to others, CPU time does not. The CPU
+//! time is also taken with the leapfrog integrator (`land --integrator leapfrog`).
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a bench stops on a broken set-up
 
 use std::time::Duration;
@@ -12,6 +13,7 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, Criterion};
 use landing_gear::controller::AttitudeLaw;
 use landing_gear::land::{land, LandOptions, Wire};
+use landing_gear_hil::plant::Integrator;
 
 fn landing(c: &mut Criterion, wire: Wire) {
     let rt = match wire {
@@ -41,15 +43,23 @@ fn landing(c: &mut Criterion, wire: Wire) {
     });
     if wire == Wire::Memory {
         // Simulator and daemon both run on this thread (current-thread runtime, block_on here).
-        c.bench_function("land slope20 pd, wire Memory, cpu", |b| {
-            b.iter_custom(|iters| {
-                let start = thread_cpu_time();
-                for _ in 0..iters {
-                    rt.block_on(land(&plan, None, &stop)).expect("landing");
-                }
-                thread_cpu_time().saturating_sub(start)
-            })
-        });
+        let leapfrog = LandOptions {
+            integrator: Some(Integrator::Leapfrog),
+            ..plan.options.clone()
+        }
+        .plan()
+        .expect("plan");
+        for (name, plan) in [("", &plan), (", leapfrog", &leapfrog)] {
+            c.bench_function(&format!("land slope20 pd, wire Memory{name}, cpu"), |b| {
+                b.iter_custom(|iters| {
+                    let start = thread_cpu_time();
+                    for _ in 0..iters {
+                        rt.block_on(land(plan, None, &stop)).expect("landing");
+                    }
+                    thread_cpu_time().saturating_sub(start)
+                })
+            });
+        }
     }
 }
 

@@ -5,7 +5,7 @@
 #
 #   benches/run.sh            # about 6 minutes on the 2-core machine
 #
-# Parts: benches/run_plant.sh (plant steps/s beside MuJoCo), `cargo bench --bench landing`,
+# Parts: benches/run_plant.sh (plant steps/s beside MuJoCo), `cargo bench --bench landing`, `sweep`,
 # `cargo bench --bench daemon_cycle` (memory and ptys, USB latency timer), benches/dxl_sdk_cycle.py
 # against `landing-gear sim --bus-timing` (the Python peer on the same pty), and
 # `cargo bench --bench cycle_latency` (frame-to-goals latency and jitter on ptys, 10^4 cycles).
@@ -60,12 +60,24 @@ else
   echo "dynamixel-sdk not installed (python3 -m pip install dynamixel-sdk): skipped"
 fi
 
+echo "== sweep: 40 landings (slope20 PD, 0-18 deg x seeds 1-4) at 1 and 2 jobs, RK4 and leapfrog"
+sweep_rate() { # integrator jobs
+  rm -rf "$tmp/sweep"
+  "$bin" sweep --scenario slope20 --out "$tmp/sweep" --vary terrain.angle_deg=0:18:2 --seeds 1..4 \
+    --jobs "$2" --integrator "$1" 2>&1 | tee -a "$tmp/sweep.log" |
+    awk '/landings\/s/ { for (k = 1; k <= NF; k++) if ($k == "landings/s") print $(k - 1) }'
+}
+sw_r1=$(sweep_rate rk4 1); sw_r2=$(sweep_rate rk4 2)
+sw_l1=$(sweep_rate leapfrog 1); sw_l2=$(sweep_rate leapfrog 2)
+echo "sweep landings/s: RK4 $sw_r1 (1 job) / $sw_r2 (2 jobs), leapfrog $sw_l1 / $sw_l2"
+
 echo "== latency on ptys: cargo bench --bench cycle_latency"
 cargo bench -q --bench cycle_latency 2>&1 | grep -vE "WARN|INFO" | tee "$tmp/latency.log"
 
 steps() { awk -v w="$1" 'index($0, w) == 1 { print $(NF - 2) }' "$tmp/plant.log" | head -1; }
 rk4=$(steps "rk4 (reference)"); leap=$(steps "leapfrog"); mj=$(steps "mujoco mj_step")
 land_cpu=$(crit "$tmp/landing.log" "land slope20 pd, wire Memory, cpu")
+land_leap=$(crit "$tmp/landing.log" "land slope20 pd, wire Memory, leapfrog, cpu")
 land_pty=$(crit "$tmp/landing.log" "land slope20 pd, wire Ptys")
 cyc() { crit "$tmp/cycle.log" "daemon cycle, bus timing, return delay $1"; }
 m500=$(cyc "500 us"); m0=$(cyc "0 us"); p500=$(cyc "500 us, ptys"); p0=$(cyc "0 us, ptys")
@@ -79,8 +91,10 @@ echo "== the table (this machine, this run)"
 printf '| what | now | anchor or limit | target |\n|---|---|---|---|\n'
 printf '| plant steps/s, slope, 4 contacts (RK4 / leapfrog) | %s / %s | MuJoCo mj_step: %s | 2,000,000 |\n' \
   "${rk4:-n/a}" "${leap:-n/a}" "${mj:-n/a}"
-awk -v c="$land_cpu" -v p="$land_pty" 'BEGIN {
-  printf "| one land, slope20 PD, memory (CPU) / ptys (wall) | %.1f ms / %.0f ms | - | memory: 10 ms (100/s) |\n", c * 1e3, p * 1e3 }'
+awk -v c="$land_cpu" -v l="$land_leap" -v p="$land_pty" 'BEGIN {
+  printf "| one land, slope20 PD, memory (CPU, RK4 / leapfrog) / ptys (wall) | %.1f / %.1f ms / %.0f ms | - | memory: 10 ms (100/s) |\n", c * 1e3, l * 1e3, p * 1e3 }'
+printf '| sweep landings/s, 1 / 2 jobs (RK4; leapfrog) | %s / %s; %s / %s | - | 200 on 2 cores |\n' \
+  "${sw_r1:-n/a}" "${sw_r2:-n/a}" "${sw_l1:-n/a}" "${sw_l2:-n/a}"
 printf '| daemon cycle, RDT 0, memory / ptys | %s / %s Hz | wire: 625 Hz | 500 Hz |\n' "$(hz "$m0")" "$(hz "$p0")"
 printf '| daemon cycle, RDT 500 us, memory / ptys | %s / %s Hz | wire: 178 Hz | 165 Hz |\n' "$(hz "$m500")" "$(hz "$p500")"
 printf '| Python dynamixel-sdk on the same pty, RDT 500 / 0 | %s / %s cycles/s | (the peer to beat) | - |\n' "$sdk500" "$sdk0"
