@@ -113,11 +113,23 @@ impl Model {
         }
     }
 
-    /// Link inertia about its CoM in the body frame for a link along `u`: eq. 3.37, the principal
-    /// inertia rotated about the joint (x) axis by the link angle.
-    fn link_inertia(&self, link: usize, u: &Vector3<f64>) -> Matrix3<f64> {
-        let uu = u * u.transpose();
-        (Matrix3::identity() - uu) * self.i_perp[link] + uu * self.i_axial[link]
+    /// Link inertia about its CoM in the body frame for a link along u = (0, s, -c): eq. 3.37, the
+    /// principal inertia rotated about the joint (x) axis by the link angle. Written out, since
+    /// i_perp (1 - u u^T) + i_axial u u^T as a general product spends flops on the zeros of u.
+    fn link_inertia(&self, link: usize, s: f64, c: f64) -> Matrix3<f64> {
+        let (ip, d) = (self.i_perp[link], self.i_perp[link] - self.i_axial[link]);
+        let yz = d * s * c;
+        Matrix3::new(
+            ip,
+            0.0,
+            0.0,
+            0.0,
+            ip - d * s * s,
+            yz,
+            0.0,
+            yz,
+            ip - d * c * c,
+        )
     }
 }
 
@@ -173,7 +185,7 @@ pub(crate) fn leg_kinematics(m: &Model, leg: usize, q: [f64; 2], qd: [f64; 2]) -
         c_ddot_bias: u0 * (-0.5 * l1 * w0 * w0),
         jv: jv_up,
         rate: w0,
-        inertia: m.link_inertia(0, &u0),
+        inertia: m.link_inertia(0, s0, c0),
     };
     let lower = LinkKin {
         c: hip + u0 * l1 + u1 * (0.5 * l2),
@@ -181,7 +193,7 @@ pub(crate) fn leg_kinematics(m: &Model, leg: usize, q: [f64; 2], qd: [f64; 2]) -
         c_ddot_bias: u0 * (-l1 * w0 * w0) + u1 * (-0.5 * l2 * w1 * w1),
         jv: jv_lo,
         rate: w1,
-        inertia: m.link_inertia(1, &u1),
+        inertia: m.link_inertia(1, s1, c1),
     };
     LegKin {
         links: [upper, lower],
