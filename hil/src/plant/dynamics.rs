@@ -290,7 +290,6 @@ impl Equations {
     /// forces.
     #[inline]
     pub fn add_leg(&mut self, m: &Model, leg: usize, lk: &LegKin) {
-        let x = Vector3::x();
         let w = self.w;
         let mut bl = Matrix6x2::zeros();
         let mut dl = Matrix2::identity() * m.armature;
@@ -305,13 +304,14 @@ impl Equations {
                 + w.cross(&link.c_dot) * 2.0
                 + link.c_ddot_bias;
             let f = (self.g_b - a) * ml;
-            let w_rel = x * link.rate;
-            let w_link = w + w_rel;
-            let alpha = w.cross(&w_rel);
+            // The link turns about x relative to the body: w_rel = rate x, and the link inertia's
+            // x column is (i_perp, 0, 0) (see `Model::link_inertia`), written out for speed.
+            let w_link = Vector3::new(w.x + link.rate, w.y, w.z);
+            let alpha = Vector3::new(0.0, w.z * link.rate, -w.y * link.rate);
             let n = -(link.inertia * alpha + w_link.cross(&(link.inertia * w_link)));
             let t = link.c.cross(&f) + n;
             self.q_b += Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z);
-            let i_x = link.inertia * x;
+            let i_x = Vector3::new(link.inertia[(0, 0)], 0.0, 0.0);
             // Joints moving this link: the hip moves both, the knee only the lower one.
             for j in 0..=k {
                 let jv = link.jv[j];
