@@ -7,9 +7,14 @@
 //! * cycle-start jitter: how far each heartbeat (the first thing a cycle sends) arrives from its
 //!   slot on the ideal grid of the control period (the median offset taken as the grid's phase).
 //!
+//! * position age: at each SYNC_WRITE, how long ago the oldest and the newest of the Present
+//!   Position requests before it (the previous cycle's reads, which the controller just used)
+//!   reached the bus.
+//!
 //! Plain `main` (harness = false), run with `cargo bench --bench cycle_latency`; the real clock
 //! decides everything here, so it is a benchmark, never a test. `LG_LATENCY_CYCLES` (default
-//! 10 000) and `LG_LATENCY_RATE_HZ` (default 200) set the run; bus timing at 1 Mbps, Return Delay
+//! 10 000) and `LG_LATENCY_RATE_HZ` (default 200) set the run, `LG_LATENCY_READS_BEFORE_FRAME=1`
+//! turns on `[bus] reads_before_frame`; bus timing at 1 Mbps, Return Delay
 //! Time 0, the flat scenario, standing after the landing.
 //!
 //! Both times include the simulator's own share (its loop wakes on the pty and stamps the bytes
@@ -37,6 +42,8 @@ use landing_gear_protocol::link::{Arrangement, Pacing};
 struct Stamps {
     frames: Vec<Instant>,
     sync_writes: Vec<Instant>,
+    /// Present Position READ_DATA requests (`FF FF id 04 02 24 02`).
+    reads: Vec<Instant>,
     heartbeats: Vec<Instant>,
 }
 
@@ -73,15 +80,21 @@ impl ServedBoard for Stamped {
         let now = Instant::now();
         self.bus_tail.extend_from_slice(bytes);
         let n = self.bus_tail.len();
-        if self
-            .bus_tail
+        let tail = &self.bus_tail;
+        if tail
             .windows(5)
             .any(|w| w[..3] == [0xFF, 0xFF, 0xFE] && w[4] == 0x83)
         {
             self.stamps.lock().unwrap().sync_writes.push(now);
             self.bus_tail.clear();
+        } else if tail
+            .windows(7)
+            .any(|w| w[..2] == [0xFF, 0xFF] && w[3..] == [0x04, 0x02, 0x24, 0x02])
+        {
+            self.stamps.lock().unwrap().reads.push(now);
+            self.bus_tail.clear();
         } else if n > 8 {
-            self.bus_tail.drain(..n - 4);
+            self.bus_tail.drain(..n - 6);
         }
         self.board.handle_bus_bytes(bytes);
     }
@@ -157,6 +170,8 @@ fn main() {
         DaemonConfig::from_toml_str(DEFAULT_SIM_CONFIG, "config/sim.toml").expect("config");
     config.cycle.rate_hz = rate;
     config.bus.repeat_goals = false;
+    config.bus.reads_before_frame =
+        std::env::var("LG_LATENCY_READS_BEFORE_FRAME").is_ok_and(|v| v == "1");
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -213,6 +228,23 @@ fn main() {
             waits.push((w - fr).as_secs_f64() * 1e6);
         }
     }
+    // Position age at compute time: for each SYNC_WRITE, the Present Position requests since
+    // the one before it (the previous cycle's reads), oldest and newest.
+    let (mut oldest, mut newest) = (Vec::new(), Vec::new());
+    let mut r = 0usize;
+    for pair in s.sync_writes.windows(2) {
+        while r < s.reads.len() && s.reads[r] <= pair[0] {
+            r += 1;
+        }
+        let first = r;
+        while r < s.reads.len() && s.reads[r] <= pair[1] {
+            r += 1;
+        }
+        if r > first {
+            oldest.push((pair[1] - s.reads[first]).as_secs_f64() * 1e6);
+            newest.push((pair[1] - s.reads[r - 1]).as_secs_f64() * 1e6);
+        }
+    }
     // Cycle-start jitter: heartbeat times against the ideal grid (phase: the median offset).
     let p = period.as_secs_f64();
     let t0 = s.heartbeats.first().copied().unwrap_or(started);
@@ -243,6 +275,16 @@ fn main() {
         println!(
             "frame to first SYNC_WRITE byte: p50 {p50:.0} us, p99 {p99:.0} us, max {:.0} us (target p99 <= 200 us)",
             waits[waits.len() - 1]
+        );
+    }
+    if !oldest.is_empty() {
+        println!(
+            "position age at the SYNC_WRITE (its Present Position request): oldest p50 {:.0} us, p99 {:.0} us; newest p50 {:.0} us ({} reads, reads_before_frame = {})",
+            quantile(&mut oldest, 0.5),
+            quantile(&mut oldest, 0.99),
+            quantile(&mut newest, 0.5),
+            s.reads.len(),
+            config.bus.reads_before_frame
         );
     }
     if !offsets.is_empty() {

@@ -160,6 +160,12 @@ pub struct BusConfig {
     /// nobody answers a SYNC_WRITE, so a lost copy is otherwise only replaced next cycle.
     #[serde(default)]
     pub repeat_goals: bool,
+    /// Real time: put each cycle's Present Position reads just before the next sensor frame is
+    /// due (so the next cycle's controller sees positions read a few ms before its frame), not
+    /// right after the goals (positions nearly a period old at a low rate). Either way the
+    /// cycle runs on its frame's arrival and the goals go out first.
+    #[serde(default)]
+    pub reads_before_frame: bool,
 }
 
 impl Default for BusConfig {
@@ -172,6 +178,7 @@ impl Default for BusConfig {
             read_budget_us: 2_000,
             echo_cancel: false,
             repeat_goals: false,
+            reads_before_frame: false,
         }
     }
 }

@@ -968,3 +968,213 @@ impl CycleCore {
         &self.ids
     }
 }
+
+/// Frames over which [`FramePacer`] keeps the smallest transit (host arrival minus board time):
+/// the earliest a frame has come is the best estimate of when the next one can come.
+const TRANSIT_WINDOW: usize = 32;
+/// Board time this many periods past the next slot puts the slots on the board's clock anew.
+const REANCHOR_AFTER_PERIODS: u64 = 64;
+/// The reads end this long before the next cycle's frame is predicted to arrive.
+pub const READ_GUARD: Duration = Duration::from_micros(300);
+/// The async layer's timers fire up to this late (tokio's timer wheel has a 1 ms resolution):
+/// the reads are started this much earlier than they would need to be.
+pub const TIMER_SLACK: Duration = Duration::from_millis(1);
+
+/// When this cycle's Present Position reads run, in host time (see [`FramePacer::poll_reads`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadWindow {
+    /// Start the reads at (or after) this time.
+    pub start: Duration,
+    /// The next cycle's frame can come from this time on, less [`READ_GUARD`] (`None`: no
+    /// prediction yet).
+    pub end: Option<Duration>,
+}
+
+/// When the real-time cycle runs: on the arrival of the sensor frame it is for (sans-IO).
+///
+/// The board streams at a known rate, `frames_per_cycle` frames per control period. The cycles
+/// keep slots one period apart on the board's clock, anchored at the first frame; a slot's
+/// frame is the first at or past it (half a stream period early counts), so a measurement acts
+/// as soon as it arrives and a lost frame is replaced by the next one:
+///
+/// 1. [`handle_frame`](Self::handle_frame) for every sensor frame, with its host arrival time
+///    and board time. [`poll_timeout`](Self::poll_timeout) is `None` once the slot's frame is
+///    in (run the cycle now), otherwise the host time at which the cycle runs without it (half a
+///    period past its predicted arrival: telemetry late or silent, which the cycle core's
+///    silence rule judges);
+/// 2. [`handle_cycle_start`](Self::handle_cycle_start) when the cycle runs;
+/// 3. after the goals, [`poll_reads`](Self::poll_reads): the reads are put just before the next
+///    frame can come, so the positions the next cycle's controller sees are at most about
+///    [`READ_GUARD`] + [`TIMER_SLACK`] + the reads' own duration old, and the reads are over
+///    when it comes; [`handle_reads_done`](Self::handle_reads_done) with how long they took;
+/// 4. [`handle_idle`](Self::handle_idle) when the cycle's work is done: slots whose frame came
+///    more than a quarter period ago are skipped (the cycle overran them), never run in a burst.
+///
+/// A frame's arrival is predicted as its board time plus the quickest transit of the last
+/// [`TRANSIT_WINDOW`] frames, so the slots follow the board's clock however it drifts from the
+/// host's. Before the first frame the cycles keep the fixed grid of the period. Time is an
+/// input: the pacer never reads a clock.
+#[derive(Debug, Clone)]
+pub struct FramePacer {
+    period_us: u64,
+    /// Half the board's stream period: a frame this close before the slot is the slot's.
+    half_stream_us: u64,
+    /// Board time of the next cycle's slot (`None` before the first frame).
+    next_slot_us: Option<u64>,
+    /// Board time of the newest frame.
+    newest_us: u64,
+    /// Host time (µs) minus board time (µs) of the last frames.
+    transit: [i64; TRANSIT_WINDOW],
+    transit_len: usize,
+    transit_next: usize,
+    /// Host time of the next cycle on the fixed grid (no frame yet).
+    grid_due: Duration,
+    /// How long the last reads took (the longest of recent ones, decaying).
+    read_took: Option<Duration>,
+}
+
+impl FramePacer {
+    /// A pacer for control period `period` over a sensor stream of period `stream_period`, the
+    /// first cycle due at host time `period` unless a frame comes first.
+    pub fn new(period: Duration, stream_period: Duration) -> Self {
+        let period_us = (period.as_micros() as u64).max(1);
+        Self {
+            period_us,
+            half_stream_us: (stream_period.as_micros() as u64).min(period_us) / 2,
+            next_slot_us: None,
+            newest_us: 0,
+            transit: [0; TRANSIT_WINDOW],
+            transit_len: 0,
+            transit_next: 0,
+            grid_due: period,
+            read_took: None,
+        }
+    }
+
+    /// The control period.
+    pub fn period(&self) -> Duration {
+        Duration::from_micros(self.period_us)
+    }
+
+    /// A sensor frame stamped `board_us` (board time, unwrapped) arrived at host time `now`.
+    pub fn handle_frame(&mut self, now: Duration, board_us: u64) {
+        // A board whose clock went back (a restart) or leapt far ahead of the slots.
+        let jumped = board_us + 2 * self.period_us < self.newest_us
+            || self
+                .next_slot_us
+                .is_some_and(|s| board_us > s + REANCHOR_AFTER_PERIODS * self.period_us);
+        if self.next_slot_us.is_none() || jumped {
+            // The first frame, or a clock that jumped: slots on the board's clock from here.
+            self.next_slot_us = Some(board_us);
+            self.newest_us = board_us;
+            self.transit_len = 0;
+            self.transit_next = 0;
+        }
+        self.newest_us = self.newest_us.max(board_us);
+        self.transit[self.transit_next] = now.as_micros() as i64 - board_us as i64;
+        self.transit_next = (self.transit_next + 1) % TRANSIT_WINDOW;
+        self.transit_len = (self.transit_len + 1).min(TRANSIT_WINDOW);
+    }
+
+    /// Host time at which the frame of the slot at board time `slot_us` can arrive: the
+    /// quickest recent transit after it.
+    fn arrival(&self, slot_us: u64) -> Option<Duration> {
+        let transit = self.transit[..self.transit_len].iter().min()?;
+        let at = slot_us as i64 + transit;
+        Some(Duration::from_micros(u64::try_from(at).unwrap_or(0)))
+    }
+
+    /// Host time at which the next cycle's frame can arrive (`None` before the first frame).
+    pub fn next_frame_at(&self) -> Option<Duration> {
+        self.arrival(self.next_slot_us?)
+    }
+
+    /// `None` when the next cycle's frame is in (run it now); otherwise the host time at which
+    /// it runs without it.
+    pub fn poll_timeout(&self) -> Option<Duration> {
+        let Some(slot) = self.next_slot_us else {
+            return Some(self.grid_due);
+        };
+        if self.newest_us + self.half_stream_us >= slot {
+            return None;
+        }
+        Some(self.arrival(slot)? + self.period() / 2)
+    }
+
+    /// The cycle runs at host time `now` (on its frame or at its timeout). Returns the slots
+    /// passed over: the frames of several slots came at once (a link that stalled), and the
+    /// newest of them is the one used.
+    pub fn handle_cycle_start(&mut self, now: Duration) -> u32 {
+        let period = self.period();
+        match self.next_slot_us.as_mut() {
+            Some(slot) => {
+                let ahead = (self.newest_us + self.half_stream_us).saturating_sub(*slot);
+                let extra = ahead / self.period_us;
+                *slot += (extra + 1) * self.period_us;
+                self.grid_due = now + period;
+                u32::try_from(extra).unwrap_or(u32::MAX)
+            }
+            None => {
+                self.grid_due += period;
+                0
+            }
+        }
+    }
+
+    /// When this cycle's reads run, asked after the goals are out at host time `now`, for reads
+    /// that take `reads` by the bus timing model: late enough that the positions are fresh when
+    /// the next frame comes, early enough that they are over [`READ_GUARD`] before it. With no
+    /// prediction yet they run now.
+    pub fn poll_reads(&self, now: Duration, reads: Duration) -> ReadWindow {
+        let Some(next) = self.next_frame_at() else {
+            return ReadWindow {
+                start: now,
+                end: None,
+            };
+        };
+        let end = next.saturating_sub(READ_GUARD).max(now);
+        let took = self.read_took.map_or(reads, |t| t.max(reads));
+        ReadWindow {
+            start: end.saturating_sub(took + TIMER_SLACK).max(now),
+            end: Some(end),
+        }
+    }
+
+    /// This cycle's reads took `took`: the estimate keeps the longest recent one, forgetting
+    /// an old peak by 1/8 a cycle.
+    pub fn handle_reads_done(&mut self, took: Duration) {
+        self.read_took = Some(match self.read_took {
+            Some(old) => took.max(old - old / 8),
+            None => took,
+        });
+    }
+
+    /// The cycle's work is done at host time `now` (and the frames that came meanwhile are
+    /// handed in). Returns the slots skipped because their time passed while it ran, never to be
+    /// run in a burst: a slot whose frame is in and could have come more than an eighth of a
+    /// period before `now` (it would act on a stale frame, off its slot), or whose frame is not
+    /// in and whose timeout has passed. Before the first frame: the grid times before `now`.
+    pub fn handle_idle(&mut self, now: Duration) -> u32 {
+        let period = self.period();
+        let mut skipped = 0u32;
+        let Some(mut slot) = self.next_slot_us else {
+            let late = now.saturating_sub(self.grid_due);
+            if !late.is_zero() {
+                skipped = late.as_nanos().div_ceil(period.as_nanos().max(1)) as u32;
+                self.grid_due += period * skipped;
+            }
+            return skipped;
+        };
+        while let Some(at) = self.arrival(slot) {
+            let frame_in = self.newest_us + self.half_stream_us >= slot;
+            let allowed = if frame_in { period / 8 } else { period / 2 };
+            if at + allowed >= now {
+                break;
+            }
+            slot += self.period_us;
+            skipped = skipped.saturating_add(1);
+        }
+        self.next_slot_us = Some(slot);
+        skipped
+    }
+}

@@ -5,14 +5,18 @@
 //! lock, which goals, which servos are missing) is the core's; the daemon only moves bytes and
 //! supplies the time. One cycle:
 //!
-//! 1. send a Heartbeat (a watchdog kick for a real board; in lockstep the simulator advances its
-//!    clock to `until_us` and answers with the sensor frame for that instant);
-//! 2. take the newest sensor frame (in lockstep the one stamped `until_us`, waiting at most
-//!    [`LOCKSTEP_FRAME_WAIT`] of wall time: silence itself is judged in simulated time);
-//! 3. [`CycleCore::handle_sample`] gives the plan: Moving Speed, LED, one SYNC_WRITE of
-//!    [`ClampedGoals`];
-//! 4. read Present Positions within the cycle's bus budget and hand them to
-//!    [`CycleCore::handle_reads`].
+//! 1. the cycle's sensor frame. In lockstep a Heartbeat first: the simulator advances its clock
+//!    to `until_us` and answers with the frame for that instant, waited for at most
+//!    [`LOCKSTEP_FRAME_WAIT`] of wall time (silence itself is judged in simulated time). In real
+//!    time [`run`](Daemon::run) waits for the frame's arrival: the [`FramePacer`] knows which
+//!    frame of the board's stream is the cycle's and when the cycle runs without it;
+//! 2. [`CycleCore::handle_sample`] gives the plan: Moving Speed, LED, one SYNC_WRITE of
+//!    [`ClampedGoals`], put on the wire at once (in real time the heartbeat, a watchdog kick,
+//!    follows the goals);
+//! 3. Present Position reads within the cycle's bus budget, handed to
+//!    [`CycleCore::handle_reads`] for the next cycle's controller. In real time they are put
+//!    just before the next frame is due ([`FramePacer::poll_reads`]), so they are fresh when it
+//!    comes and never hold it up.
 //!
 //! Real time skips missed ticks (never bursts) and counts them. [`Daemon::shutdown`] runs on
 //! every way out of [`Daemon::run`]: lock, signal, cycle limit and error.
@@ -29,7 +33,9 @@ use tokio::time::Instant;
 use crate::bus::{BusError, DxlMaster, MasterConfig, PositionReadout};
 use crate::config::{DaemonConfig, SERVO_COUNT};
 use crate::controller::{Controller, Measurements, Output};
-use crate::cycle::{CycleCore, CycleError, FaultCounts, HoldCauses, Plan, ServoRead, Severity};
+use crate::cycle::{
+    CycleCore, CycleError, FaultCounts, FramePacer, HoldCauses, Plan, ServoRead, Severity,
+};
 use crate::health::{HealthSnapshot, LinkHealth};
 use crate::safety::ClampedGoals;
 use crate::telemetry_client::{BoardEvent, SensorSample, TelemetryClient, TelemetryClientError};
@@ -310,6 +316,12 @@ pub struct Daemon<B, T> {
     ports: PortNames,
     lost: Option<LinkKind>,
     last_sample: Option<SensorSample>,
+    /// Sensor frames taken since the last cycle, merged (the newest, with the last fresh range).
+    sample: Option<SensorSample>,
+    /// When the real-time cycles run (on the frames' arrival).
+    pacer: FramePacer,
+    /// Host time zero of the real-time loop.
+    clock: Instant,
     /// Start-up reached torque-on (before it, shutdown writes no goals: on an AX a Goal
     /// Position write turns the torque on).
     torque_on: bool,
@@ -380,11 +392,12 @@ where
         let mut bus = DxlMaster::new(bus_io, master_cfg, health.clone());
         bus.set_absent(config.absent_servos());
         let telemetry = TelemetryClient::new(telemetry_io, health.clone());
+        let period = config.period();
         Ok(Self {
             bus,
             telemetry,
             core,
-            period: config.period(),
+            period,
             config,
             health,
             pacing,
@@ -394,6 +407,9 @@ where
             ports: PortNames::default(),
             lost: None,
             last_sample: None,
+            sample: None,
+            pacer: FramePacer::new(period, period),
+            clock: Instant::now(),
             torque_on: false,
         })
     }
@@ -795,9 +811,7 @@ where
 
     /// Prepares the board link: stream rate equal to the control rate, LED off.
     pub async fn start_telemetry(&mut self) -> Result<(), DaemonError> {
-        let rate = (self.config.cycle.rate_hz * u32::from(self.config.cycle.frames_per_cycle)).min(
-            u32::from(landing_gear_protocol::telemetry::board::MAX_STREAM_RATE_HZ),
-        ) as u16;
+        let rate = self.stream_rate_hz();
         if let Err(e) = self.telemetry.set_stream_rate(rate).await {
             return Err(self.telemetry_error(e));
         }
@@ -833,7 +847,13 @@ where
         settle_after_lock: Option<Duration>,
         max_cycles: Option<u32>,
     ) -> Result<StopReason, DaemonError> {
-        let start = Instant::now();
+        self.clock = Instant::now();
+        if self.pacing == Pacing::Realtime {
+            // Frames that waited in the link since start-up are kept for the first cycle's
+            // sample, but their (late) arrival must not set the pace.
+            self.realtime_sample().await?;
+        }
+        self.pacer = FramePacer::new(self.period, self.stream_period());
         let mut locked_at_tick: Option<u32> = None;
         let settle_ticks =
             settle_after_lock.map(|d| (d.as_secs_f64() / self.period.as_secs_f64()).ceil() as u32);
@@ -855,24 +875,12 @@ where
             if self.core.hold_causes().tipped {
                 return Ok(StopReason::Tipped);
             }
-            if self.pacing == Pacing::Realtime {
-                let next = start + self.period * tick.wrapping_add(1);
-                let mut stop_rx = stop.clone();
-                tokio::select! {
-                    _ = tokio::time::sleep_until(next) => {}
-                    _ = stop_rx.changed() => continue,
-                }
-            }
-            self.cycle(observer).await?;
-            if self.pacing == Pacing::Realtime {
-                // Skip ticks whose time has already passed: never burst to catch up.
-                let due = start + self.period * self.core.tick().wrapping_add(1);
-                let late = Instant::now().saturating_duration_since(due);
-                if !late.is_zero() {
-                    // The tick due right now runs; only those whose time has passed are skipped.
-                    let skipped = late.as_nanos().div_ceil(self.period.as_nanos().max(1)) as u32;
-                    self.core.handle_overrun(skipped);
-                    self.drain_events(observer);
+            match self.pacing {
+                Pacing::Lockstep => self.cycle(observer).await?,
+                Pacing::Realtime => {
+                    if !self.paced_cycle(observer, stop).await? {
+                        continue;
+                    }
                 }
             }
             if self.core.is_locked() {
@@ -881,6 +889,22 @@ where
                 locked_at_tick = None;
             }
         }
+    }
+
+    /// The board's stream period (the rate [`start_telemetry`](Self::start_telemetry) asks for).
+    fn stream_period(&self) -> Duration {
+        Duration::from_secs_f64(1.0 / f64::from(self.stream_rate_hz().max(1)))
+    }
+
+    fn stream_rate_hz(&self) -> u16 {
+        (self.config.cycle.rate_hz * u32::from(self.config.cycle.frames_per_cycle)).min(u32::from(
+            landing_gear_protocol::telemetry::board::MAX_STREAM_RATE_HZ,
+        )) as u16
+    }
+
+    /// Host time of the real-time loop (zero at the start of [`run`](Self::run)).
+    fn host_now(&self) -> Duration {
+        self.clock.elapsed()
     }
 
     fn drain_events(&mut self, observer: &mut dyn Observer) {
@@ -896,35 +920,179 @@ where
         }
     }
 
-    /// One control cycle: the core's plan on the wire, the reads back into the core.
+    /// One control cycle at once, with whatever sensor frame has come (lockstep: the heartbeat's
+    /// frame): the core's plan on the wire, then the reads back into the core. [`run`](Self::run)
+    /// paces real-time cycles on the frames' arrival instead (see [`FramePacer`]).
     pub async fn cycle(&mut self, observer: &mut dyn Observer) -> Result<(), DaemonError> {
         let tick = self.core.tick().wrapping_add(1);
         let now = self.origin + self.period * tick;
         let until_us = now.as_micros() as u64;
-        self.send_heartbeat(tick, until_us).await?;
         let sample = match self.pacing {
             Pacing::Lockstep => {
+                self.send_heartbeat(tick, until_us).await?;
                 let after_us = (now - self.period).as_micros() as u64;
                 self.lockstep_sample(tick, after_us, until_us).await?
             }
-            Pacing::Realtime => self.realtime_sample().await?,
+            Pacing::Realtime => {
+                self.realtime_sample().await?;
+                self.sample.take()
+            }
         };
-        if sample.is_some() {
-            self.last_sample = sample;
-        }
-        if observer.take_landing_reset() {
-            self.core.request_landing_reset();
-        }
-        let plan = self.core.handle_sample(now, sample.as_ref());
-        self.drain_events(observer);
-        self.execute(&plan).await?;
-
+        let plan = self.act(observer, now, sample.as_ref()).await?;
         let budget = if self.pacing == Pacing::Lockstep || plan.read_all {
             // Bus time does not pass in lockstep; a fault asks for every servo.
             Duration::from_secs(1)
         } else {
             Duration::from_micros(u64::from(self.config.bus.read_budget_us))
         };
+        self.read_back(observer, &plan, sample.as_ref(), budget)
+            .await
+            .map(|_| ())
+    }
+
+    /// A real-time cycle paced by [`FramePacer`]: wait for the cycle's frame (or its timeout),
+    /// act on it at once (goals first, then the heartbeat), then read the positions just before
+    /// the next frame can come. False when the stop signal came while waiting.
+    async fn paced_cycle(
+        &mut self,
+        observer: &mut dyn Observer,
+        stop: &tokio::sync::watch::Receiver<bool>,
+    ) -> Result<bool, DaemonError> {
+        if !self.await_frames(Some(stop), None).await? {
+            return Ok(false);
+        }
+        let passed_over = self.pacer.handle_cycle_start(self.host_now());
+        self.skip_ticks(observer, passed_over);
+        let now = self.origin + self.period * self.core.tick().wrapping_add(1);
+        let sample = self.sample.take();
+        let plan = self.act(observer, now, sample.as_ref()).await?;
+        let wanted = SERVO_COUNT as u32 - (plan.skip_reads | self.bus.absent()).count_ones();
+        let budget = if plan.read_all {
+            // A fault asks for every servo at once.
+            Duration::from_secs(1)
+        } else {
+            let modelled = self.bus.position_read_cost() * wanted;
+            let window = self.pacer.poll_reads(self.host_now(), modelled);
+            if self.config.bus.reads_before_frame && window.start > self.host_now() {
+                // Frames that come meanwhile are the next cycle's. A stop cuts the wait short:
+                // the cycle completes at once.
+                self.await_frames(Some(stop), Some(window.start)).await?;
+            }
+            Duration::from_micros(u64::from(self.config.bus.read_budget_us))
+        };
+        let started = self.host_now();
+        let attempted = self
+            .read_back(observer, &plan, sample.as_ref(), budget)
+            .await?;
+        if attempted > 0 {
+            // What all of this cycle's reads take (the budget may have cut them short).
+            let took = self.host_now().saturating_sub(started);
+            self.pacer
+                .handle_reads_done(took * wanted.max(1) / attempted.max(1) as u32);
+        }
+        // What came during the reads, before the pacer judges which slots passed.
+        self.realtime_sample().await?;
+        let skipped = self.pacer.handle_idle(self.host_now());
+        self.skip_ticks(observer, skipped);
+        Ok(true)
+    }
+
+    /// Ticks passed over (real time): counted and reported as an overrun, never run.
+    fn skip_ticks(&mut self, observer: &mut dyn Observer, skipped: u32) {
+        if skipped > 0 {
+            self.core.handle_overrun(skipped);
+            self.drain_events(observer);
+        }
+    }
+
+    /// Takes sensor frames into the cycle's sample until the pacer says the next cycle is due,
+    /// or until host time `until` when given. False when the stop signal (if given) came.
+    async fn await_frames(
+        &mut self,
+        stop: Option<&tokio::sync::watch::Receiver<bool>>,
+        until: Option<Duration>,
+    ) -> Result<bool, DaemonError> {
+        let mut stop_rx = stop.cloned();
+        loop {
+            self.realtime_sample().await?;
+            let wake = match (self.pacer.poll_timeout(), until) {
+                // The cycle is due (before the reads: the next frame came early; read now).
+                (None, _) => return Ok(true),
+                (Some(d), None) => d,
+                (Some(d), Some(u)) => d.min(u),
+            };
+            if self.host_now() >= wake {
+                return Ok(true);
+            }
+            let deadline = self.clock + wake;
+            let stopped = async {
+                match stop_rx.as_mut() {
+                    Some(rx) => {
+                        // An error means the sender is gone: it can never ask to stop.
+                        if rx.changed().await.is_err() {
+                            std::future::pending::<()>().await;
+                        }
+                    }
+                    None => std::future::pending::<()>().await,
+                }
+            };
+            tokio::select! {
+                got = self.telemetry.recv_until_quiet(deadline) => match got {
+                    Ok(Some(event)) => self.take_event(event),
+                    Ok(None) => {}
+                    Err(e) => return Err(self.telemetry_error(e)),
+                },
+                () = stopped => return Ok(false),
+            }
+        }
+    }
+
+    /// A sensor frame joins the cycle's sample and tells the pacer when it came.
+    fn take_event(&mut self, event: BoardEvent) {
+        if let BoardEvent::Sensor(s) = event {
+            let now = self.host_now();
+            self.pacer.handle_frame(now, s.time_us);
+            self.sample = Some(match &self.sample {
+                Some(old) => newer_sample(old, s),
+                None => s,
+            });
+        }
+    }
+
+    /// The core's plan for `now` and `sample`, put on the wire: Moving Speed, LED, the goals;
+    /// in real time the heartbeat after them (in lockstep it went first: it asked for the frame).
+    async fn act(
+        &mut self,
+        observer: &mut dyn Observer,
+        now: Duration,
+        sample: Option<&SensorSample>,
+    ) -> Result<Plan, DaemonError> {
+        if let Some(s) = sample {
+            self.last_sample = Some(*s);
+        }
+        if observer.take_landing_reset() {
+            self.core.request_landing_reset();
+        }
+        let plan = self.core.handle_sample(now, sample);
+        self.drain_events(observer);
+        self.execute(&plan).await?;
+        if self.pacing == Pacing::Realtime {
+            self.send_heartbeat(plan.tick, now.as_micros() as u64)
+                .await?;
+        }
+        Ok(plan)
+    }
+
+    /// The cycle's Present Position reads within `budget`, into the core; the repeated goals;
+    /// the report. Returns how many reads were attempted.
+    async fn read_back(
+        &mut self,
+        observer: &mut dyn Observer,
+        plan: &Plan,
+        sample: Option<&SensorSample>,
+        budget: Duration,
+    ) -> Result<usize, DaemonError> {
+        let now = plan.now;
         let readout = match self
             .bus
             .read_present_positions_skipping(budget, &mut self.cursor, plan.skip_reads)
@@ -968,7 +1136,7 @@ where
         observer.on_cycle(&CycleReport {
             tick: plan.tick,
             host_time: now,
-            sample: sample.as_ref(),
+            sample,
             measurements: if stepped {
                 self.core.measurements()
             } else {
@@ -982,7 +1150,7 @@ where
             health: self.health.snapshot(),
             faults: *self.core.counts(),
         });
-        Ok(())
+        Ok(readout.attempted)
     }
 
     async fn execute(&mut self, plan: &Plan) -> Result<(), DaemonError> {
@@ -1065,19 +1233,12 @@ where
         }
     }
 
-    /// Real time: drain what the link holds now without waiting; keep the newest frame.
-    async fn realtime_sample(&mut self) -> Result<Option<SensorSample>, DaemonError> {
-        let mut newest = None;
+    /// Real time: takes what the link holds now into the cycle's sample, without waiting.
+    async fn realtime_sample(&mut self) -> Result<(), DaemonError> {
         loop {
             match self.telemetry.recv_ready().await {
-                Ok(Some(BoardEvent::Sensor(s))) => {
-                    newest = Some(match &newest {
-                        Some(old) => newer_sample(old, s),
-                        None => s,
-                    });
-                }
-                Ok(Some(_)) => {}
-                Ok(None) => return Ok(newest),
+                Ok(Some(event)) => self.take_event(event),
+                Ok(None) => return Ok(()),
                 Err(e) => return Err(self.telemetry_error(e)),
             }
         }

@@ -855,7 +855,11 @@ async fn realtime_overrun_skips_ticks_and_never_bursts_to_catch_up() {
         })
         .collect();
     assert!(skipped.len() >= 3, "overruns {skipped:?}");
-    assert!(skipped.iter().all(|&s| s >= 2), "overruns {skipped:?}");
+    // Cycles run on the board's frames, so where the last slow cycle falls against the end of
+    // the slowness is the stream's phase: it may be partly fast and skip a single tick.
+    let (last, whole) = skipped.split_last().unwrap();
+    assert!(whole.iter().all(|&s| s >= 2), "overruns {skipped:?}");
+    assert!(*last >= 1, "overruns {skipped:?}");
     let overruns = recs.last().unwrap().overruns;
     assert_eq!(overruns, skipped.iter().sum::<u32>());
     assert!(recs.windows(2).all(|w| w[1].overruns >= w[0].overruns));
