@@ -26,7 +26,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use landing_gear::config::DaemonConfig;
-use landing_gear::daemon::{Daemon, NoObserver};
+use landing_gear::daemon::{CycleReport, Daemon, DaemonEvent, Observer};
 use landing_gear::health::LinkHealth;
 use landing_gear::land::DEFAULT_SIM_CONFIG;
 use landing_gear::transport::open_serial;
@@ -122,6 +122,23 @@ impl ServedBoard for Stamped {
     }
 }
 
+/// Counts what the cycles did.
+#[derive(Default)]
+struct Tally {
+    cycles: u32,
+    without_frame: u32,
+    overruns: u32,
+}
+
+impl Observer for Tally {
+    fn on_cycle(&mut self, report: &CycleReport<'_>) {
+        self.cycles += 1;
+        self.without_frame += u32::from(report.sample.is_none());
+        self.overruns = report.faults.overruns;
+    }
+    fn on_event(&mut self, _: Duration, _: Option<u64>, _: &DaemonEvent) {}
+}
+
 fn env_u32(name: &str, default: u32, range: std::ops::RangeInclusive<u32>) -> u32 {
     let v = std::env::var(name)
         .ok()
@@ -200,7 +217,7 @@ fn main() {
         daemon.bus_mut().set_config(master);
         daemon.start_telemetry().await.expect("telemetry");
         let (_tx, stop) = tokio::sync::watch::channel(false);
-        let mut observer = NoObserver;
+        let mut observer = Tally::default();
         let started = {
             let mut s = stamps.lock().unwrap();
             *s = Stamps::default();
@@ -210,7 +227,10 @@ fn main() {
             .run(&mut observer, &stop, None, Some(cycles))
             .await
             .expect("run");
-        println!("run ended: {reason:?}");
+        println!(
+            "run ended: {reason:?}; {} cycles run, {} without a new frame, {} ticks skipped (overruns)",
+            observer.cycles, observer.without_frame, observer.overruns
+        );
         started
     });
     let wall = started.elapsed();
