@@ -25,6 +25,9 @@
 //! * No goal is planned while any servo's position has never been read.
 //! * |roll| or |pitch| beyond 45 deg: the gear is tipped; the legs hold.
 //!
+//! When a real-time cycle runs is [`FramePacer`]'s decision, also sans-IO: on the arrival of its
+//! sensor frame, with the reads placed after the goals or just before the next frame.
+//!
 //! No allocation: events go through a fixed-size queue; an overflowing queue counts what it
 //! dropped ([`CycleCore::events_dropped`]).
 
