@@ -407,7 +407,7 @@ impl DaemonConfig {
                 ),
             ));
         }
-        if b.return_delay_us > 508 || b.return_delay_us % 2 != 0 {
+        if b.return_delay_us > 508 || !b.return_delay_us.is_multiple_of(2) {
             return Err(bad(
                 "bus",
                 "return_delay_us",

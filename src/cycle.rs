@@ -803,7 +803,7 @@ impl CycleCore {
     }
 
     fn skip_mask(&self) -> u8 {
-        if self.tick % MISSING_PROBE_EVERY == 0 {
+        if self.tick.is_multiple_of(MISSING_PROBE_EVERY) {
             return self.absent;
         }
         self.faults

@@ -530,7 +530,7 @@ fn scripted(hz: u64, law: AttitudeLaw) -> (Vec<(u64, [f64; 4])>, Option<f64>) {
         if o.events.contains(Event::Locked) {
             lock_t = Some(t);
         }
-        if t_us % 50_000 == 0 {
+        if t_us.is_multiple_of(50_000) {
             trace.push((t_us, o.legs.map(|l| l.adjust_m)));
         }
     }

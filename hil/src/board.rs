@@ -499,7 +499,7 @@ impl VirtualBoard {
             // The firmware toggles every 150 ms, starting lit.
             LedMode::Blink => {
                 let half = u64::from(board_consts::LED_BLINK_HALF_PERIOD_US);
-                (t_us.saturating_sub(self.led_since_us) / half) % 2 == 0
+                (t_us.saturating_sub(self.led_since_us) / half).is_multiple_of(2)
             }
         }
     }

@@ -227,7 +227,7 @@ pub(super) struct Pose {
 fn hip(body: &BodyShape, leg: usize) -> [f64; 3] {
     let [dx, dy, dz] = body.hip_offset;
     let front = leg < 2;
-    let left = leg % 2 == 0;
+    let left = leg.is_multiple_of(2);
     [
         if front { dx } else { -dx },
         if left { dy } else { -dy },

@@ -17,7 +17,7 @@ pub const LEGS: usize = 4;
 
 /// Whether leg `leg` (0 LF, 1 RF, 2 LB, 3 RB) is on the left side.
 pub fn is_left(leg: usize) -> bool {
-    leg % 2 == 0
+    leg.is_multiple_of(2)
 }
 
 /// Whether leg `leg` is at the front.
