@@ -29,6 +29,14 @@ fn arrival(board_us: u64, k: u64) -> Duration {
     Duration::from_micros(board_us - BOARD_OFFSET_US + 80 + jitter)
 }
 
+/// A pacer whose first frame, stamped [`BOARD_OFFSET_US`], came at `at` and started a cycle.
+fn first_cycle_at(at: Duration) -> FramePacer {
+    let mut pacer = FramePacer::new(PERIOD, STREAM);
+    pacer.handle_frame(at, BOARD_OFFSET_US);
+    pacer.handle_cycle_start(at);
+    pacer
+}
+
 /// Feeds frame `k` of a stream whose first frame is stamped `first_us`; true when the cycle is
 /// due on it.
 fn feed(pacer: &mut FramePacer, first_us: u64, k: u64) -> (Duration, bool) {
@@ -160,11 +168,9 @@ fn a_silent_stream_times_out_half_a_period_past_each_predicted_frame() {
 /// on a stale frame); a cycle that ends right as a frame comes runs on that frame.
 #[test]
 fn an_overrun_skips_the_slots_that_passed_and_never_bursts() {
-    let mut pacer = FramePacer::new(PERIOD, STREAM);
     let slot = BOARD_OFFSET_US;
     let t0 = Duration::from_millis(10);
-    pacer.handle_frame(t0, slot);
-    pacer.handle_cycle_start(t0);
+    let mut pacer = first_cycle_at(t0);
     // The cycle runs 2.3 periods: frames of two more slots came meanwhile.
     for k in 1..=9u64 {
         pacer.handle_frame(t0 + STREAM * k as u32, slot + k * us(STREAM));
@@ -191,10 +197,8 @@ fn an_overrun_skips_the_slots_that_passed_and_never_bursts() {
 
 #[test]
 fn frames_of_several_slots_at_once_run_one_cycle_on_the_newest() {
-    let mut pacer = FramePacer::new(PERIOD, STREAM);
     let slot = BOARD_OFFSET_US;
-    pacer.handle_frame(Duration::from_millis(1), slot);
-    pacer.handle_cycle_start(Duration::from_millis(1));
+    let mut pacer = first_cycle_at(Duration::from_millis(1));
     pacer.handle_idle(Duration::from_millis(2));
     // A stalled link delivers two slots' frames in one read, in time for the second.
     let at = Duration::from_millis(11);
@@ -215,11 +219,9 @@ fn frames_of_several_slots_at_once_run_one_cycle_on_the_newest() {
 
 #[test]
 fn a_lost_slot_frame_lets_the_next_frame_start_the_cycle() {
-    let mut pacer = FramePacer::new(PERIOD, STREAM);
     let slot = BOARD_OFFSET_US;
     let ms = Duration::from_millis;
-    pacer.handle_frame(ms(1), slot);
-    pacer.handle_cycle_start(ms(1));
+    let mut pacer = first_cycle_at(ms(1));
     for k in 1..4u64 {
         pacer.handle_frame(ms(1) + STREAM * k as u32, slot + k * us(STREAM));
         assert!(pacer.poll_timeout().is_some());
