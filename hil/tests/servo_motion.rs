@@ -355,3 +355,40 @@ fn max_torque_becomes_the_torque_limit_at_power_up() {
     assert_eq!(s.memory().get(&reg::TORQUE_LIMIT), 400);
     assert_eq!(s.memory().get_u8(&reg::TORQUE_ENABLE), 0);
 }
+
+#[test]
+fn a_read_after_any_step_returns_that_steps_present_values() {
+    // Present Speed, Load, Voltage and Temperature are written into the table only when
+    // something reads it: a READ_DATA after any step must still see that step's values, encoded
+    // from the joint rate the step was given and the drive and temperature it left.
+    let (mut s, mut j) = enabled_servo_at(800);
+    write_u16(&mut s, &reg::MOVING_SPEED, 300);
+    write_u16(&mut s, &reg::GOAL_POSITION, 300);
+    let read = InstructionPacket::read(1, reg::PRESENT_POSITION.address, 8).unwrap();
+    let mut moving_reads = 0;
+    for step in 0..400 {
+        let rate = j.rate;
+        j.step(&mut s);
+        if step % 7 != 0 {
+            continue;
+        }
+        let reply = s.handle_instruction(&read).unwrap();
+        let b = reply.params.as_slice();
+        let word = |i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
+        assert_eq!(word(2), units::rad_s_to_present_speed(rate), "step {step}");
+        assert_eq!(word(4), units::fraction_to_load(s.drive()), "step {step}");
+        assert_eq!(b[6], 120, "step {step}: 12 V");
+        assert_eq!(
+            b[7],
+            units::celsius_to_temperature(s.temperature_c()),
+            "step {step}"
+        );
+        // The snapshot a test or tool takes says the same as the wire.
+        assert_eq!(
+            s.memory().read(reg::PRESENT_POSITION.address, 8).unwrap(),
+            b
+        );
+        moving_reads += usize::from(word(2) & units::MAGNITUDE_MASK > 0);
+    }
+    assert!(moving_reads > 20, "the joint must move while it is read");
+}

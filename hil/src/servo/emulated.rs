@@ -149,6 +149,15 @@ pub struct EmulatedServo {
     silent: bool,
     forced_overload: bool,
     goal_watch: GoalWatch,
+    /// Joint rate of the last step, rad/s (what Present Speed reports).
+    rate: f64,
+    /// Present Voltage's raw value: the supply is a constant of the parameters.
+    voltage_raw: u8,
+    /// Present Speed, Load, Voltage and Temperature in `mem` are older than the model state.
+    /// They are written only when something reads the table (an instruction, [`Self::memory`]):
+    /// converting them every plant step cost about 5 % of a landing's CPU and nothing reads
+    /// them between two bus reads.
+    present_stale: bool,
 }
 
 impl EmulatedServo {
@@ -161,6 +170,7 @@ impl EmulatedServo {
     /// A servo powered on with the EEPROM area (addresses 0..24) of `image` and the RAM area at its
     /// initial values, shaft at `angle` (rad). This is what a power cycle does.
     pub fn power_on(image: ControlMemory, params: ServoParams, angle: f64) -> Self {
+        let voltage_raw = units::volts_to_voltage(params.supply_voltage_v);
         let mut s = Self {
             mem: image,
             temperature_c: params.ambient_temperature_c,
@@ -178,6 +188,9 @@ impl EmulatedServo {
             silent: false,
             forced_overload: false,
             goal_watch: GoalWatch::default(),
+            rate: 0.0,
+            voltage_raw,
+            present_stale: false,
         };
         s.restart_ram(angle);
         s
@@ -207,7 +220,9 @@ impl EmulatedServo {
         self.shut_down = false;
         self.rejection_bits = 0;
         self.rejection_led_s = 0.0;
-        self.refresh_present(0.0);
+        self.rate = 0.0;
+        self.present_stale = true;
+        self.sync_present();
     }
 
     /// Power cycle with the shaft at `angle`: EEPROM kept, RAM re-initialised (this also clears Lock).
@@ -225,14 +240,19 @@ impl EmulatedServo {
         self.mem.get_u8(&reg::ID)
     }
 
-    /// The control table.
-    pub fn memory(&self) -> &ControlMemory {
-        &self.mem
+    /// A copy of the control table as a master would read it now (present values included).
+    pub fn memory(&self) -> ControlMemory {
+        let mut mem = self.mem.clone();
+        if self.present_stale {
+            self.write_present(&mut mem);
+        }
+        mem
     }
 
     /// The control table for direct (unchecked) changes, e.g. a test setting up EEPROM. The next
     /// [`update`](Self::update) overwrites the present values.
     pub fn memory_mut(&mut self) -> &mut ControlMemory {
+        self.sync_present();
         &mut self.mem
     }
 
@@ -273,7 +293,7 @@ impl EmulatedServo {
 
     /// The hardware-alarm bits in force (overload, overheating, input voltage).
     pub fn alarm_bits(&self) -> ErrorBits {
-        let v = f64::from(self.mem.get_u8(&reg::PRESENT_VOLTAGE));
+        let v = f64::from(self.voltage_raw);
         let low = f64::from(self.mem.get_u8(&reg::MIN_VOLTAGE_LIMIT));
         let high = f64::from(self.mem.get_u8(&reg::MAX_VOLTAGE_LIMIT));
         let mut bits = 0;
@@ -341,6 +361,7 @@ impl EmulatedServo {
         if self.silent {
             return None;
         }
+        self.sync_present();
         let id = self.id();
         match &packet.instruction {
             Instruction::SyncWrite { address, .. } => {
@@ -558,7 +579,8 @@ impl EmulatedServo {
             self.overload = false;
         }
         self.rejection_led_s = (self.rejection_led_s - dt).max(0.0);
-        self.refresh_present(rate);
+        self.rate = rate;
+        self.present_stale = true;
         let moving = enabled
             && if wheel {
                 drive != 0.0
@@ -669,20 +691,36 @@ impl EmulatedServo {
     }
 
     /// Present Speed, Load, Voltage, Temperature and Registered from the model state.
-    fn refresh_present(&mut self, rate: f64) {
-        self.mem
-            .set(&reg::PRESENT_SPEED, units::rad_s_to_present_speed(rate));
-        self.mem
-            .set(&reg::PRESENT_LOAD, units::fraction_to_load(self.drive));
-        self.mem.set_u8(
-            &reg::PRESENT_VOLTAGE,
-            units::volts_to_voltage(self.params.supply_voltage_v),
-        );
-        self.mem.set_u8(
-            &reg::PRESENT_TEMPERATURE,
-            units::celsius_to_temperature(self.temperature_c),
-        );
-        self.mem
-            .set_u8(&reg::REGISTERED, u8::from(self.registered.is_some()));
+    fn present_values(&self) -> [(&'static Register, u16); 5] {
+        [
+            (
+                &reg::PRESENT_SPEED,
+                units::rad_s_to_present_speed(self.rate),
+            ),
+            (&reg::PRESENT_LOAD, units::fraction_to_load(self.drive)),
+            (&reg::PRESENT_VOLTAGE, u16::from(self.voltage_raw)),
+            (
+                &reg::PRESENT_TEMPERATURE,
+                u16::from(units::celsius_to_temperature(self.temperature_c)),
+            ),
+            (&reg::REGISTERED, u16::from(self.registered.is_some())),
+        ]
+    }
+
+    /// Writes [`Self::present_values`] into `mem`.
+    fn write_present(&self, mem: &mut ControlMemory) {
+        for (r, v) in self.present_values() {
+            mem.set(r, v);
+        }
+    }
+
+    /// Brings the present values in the table up to the model state (see `present_stale`).
+    fn sync_present(&mut self) {
+        if self.present_stale {
+            for (r, v) in self.present_values() {
+                self.mem.set(r, v);
+            }
+            self.present_stale = false;
+        }
     }
 }

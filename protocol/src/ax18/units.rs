@@ -40,6 +40,7 @@ pub fn ticks_to_rad(ticks: u16) -> f64 {
 /// The thesis firmware (App. C `angl2enc`) truncated with an `(int)` cast and used
 /// `pi = 3.1416`; rounding is what reproduces every register value of thesis Table 4-3
 /// (e.g. 29 deg -> 611, where truncation would give 610).
+#[inline]
 pub fn rad_to_ticks(rad: f64) -> u16 {
     ticks_from_f64(rad / RAD_PER_TICK + f64::from(TICKS_CENTER))
 }
