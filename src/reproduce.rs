@@ -575,7 +575,14 @@ pub const CASES: &[Case] = &[
              the lift's fade ends (config/plant/thesis.toml `release_s` = 4 s from the first \
              contact; seed 3: -1.94 deg at 10.55 s, all down at 7.65 s): the weight moves onto \
              the legs, the loaded servos give, and the lab's stage-2 pitch gains (6.4.1) level \
-             it again before the lock at 13.65 s. The fade's duration is not in the thesis",
+             it again before the lock at 13.65 s. The fade's duration is not in the thesis. \
+             The servos that give are the AX-18A's (a proportional compliance controller); the \
+             thesis' simulations closed the joints with a PID (Table 5-4: KP 10, KI 14, KD 0.4). \
+             With that PID in the three thrust scenarios (`[servos] joint_controller = \"pid\"`, \
+             derivative on the joint rate) this row passes (1.32 deg worst) but c5-slope-st's roll \
+             falls below SMC's (1.80 against 2.04 deg) and c5-slope-pd's pitch rises to 1.23 deg \
+             (the thesis' text: under 1 deg), 27 of 38 either way (26 with the derivative on the \
+             error: c5-slope-pd pitch 1.55 deg), so the scenarios keep the AX-18A model",
         ),
     },
     Case {

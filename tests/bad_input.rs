@@ -65,6 +65,27 @@ fn write_fixtures(dir: &Path) {
         text.replace("duration_s = 20.0", "duration_s = 3.0"),
     )
     .unwrap();
+    // `[servos]`: the PID's numbers are required with "pid", bounded, refused with "ax18a".
+    for (name, servos) in [
+        (
+            "servos_missing",
+            "joint_controller = \"pid\"\nkp = 10.0\nki = 14.0\nkd = 0.4\n",
+        ),
+        (
+            "servos_ax_gain",
+            "joint_controller = \"ax18a\"\nkp = 10.0\n",
+        ),
+        (
+            "servos_huge",
+            "joint_controller = \"pid\"\nkp = 1e6\nki = 14.0\nkd = 0.4\nmax_torque_nm = 1.76\n",
+        ),
+    ] {
+        std::fs::write(
+            dir.join(format!("{name}.toml")),
+            format!("{text}\n[servos]\n{servos}"),
+        )
+        .unwrap();
+    }
     let land = dir.join("land.mcap");
     let ran = run(&[
         "land".to_owned(),
@@ -719,6 +740,24 @@ fn table() -> Vec<Case> {
             "land --scenario config/scenarios/planar_step11.toml --wire memory --integrator leapfrog",
             2,
             "the planar model integrates with RK4 only",
+        ),
+        case(
+            "land",
+            "land --scenario {dir}/servos_missing.toml --wire memory",
+            2,
+            "max_torque_nm`: required with joint_controller = \"pid\"",
+        ),
+        case(
+            "land",
+            "land --scenario {dir}/servos_ax_gain.toml --wire memory",
+            2,
+            "kp`: only with joint_controller = \"pid\"",
+        ),
+        case(
+            "land",
+            "land --scenario {dir}/servos_huge.toml --wire memory",
+            2,
+            "1000000 is outside 0..=1000",
         ),
     ]);
     t

@@ -144,7 +144,7 @@ impl VirtualBoard {
                 scenario: scenario.name.clone(),
                 source,
             })?;
-        Self::with_any_plant(plant, sensors, ServoParams::default(), arrangement, seed)
+        Self::with_any_plant(plant, sensors, scenario.servo_params(), arrangement, seed)
     }
 
     /// A board around an already built plant and sensor suite.

@@ -22,6 +22,8 @@
 //! seed = 1
 //! [sensors]
 //! [faults]
+//! [servos]
+//! joint_controller = "ax18a"   # "ax18a" (the prototype's servos) | "pid" (kp, ki, kd, max_torque_nm)
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -35,6 +37,7 @@ use crate::plant::{
     PlanarPlant, Plant, PlantError, PlantParams, Pulley, Rig, Terrain, Thrust,
 };
 use crate::sensors::SensorConfig;
+use crate::servo::{JointController, PidGains, ServoParams};
 
 const FLAT: &str = include_str!("../../config/scenarios/flat.toml");
 const SLOPE20: &str = include_str!("../../config/scenarios/slope20.toml");
@@ -127,6 +130,35 @@ pub enum PlantModel {
     /// The 2-legged planar model of thesis Appendix A (`hil/src/plant/planar.rs`); servos
     /// IDs 1-4 only.
     Planar,
+}
+
+/// `[servos] joint_controller`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointControllerKind {
+    /// The AX-18A's compliance controller and DC motor (the prototype).
+    #[default]
+    Ax18a,
+    /// The joint PID of the thesis' simulations (chapter 5, Tables 5-2 to 5-4).
+    Pid,
+}
+
+/// `[servos]`: the position controller inside the simulated servos; the bus and the control
+/// table are the AX-18A's either way.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServosSection {
+    /// `"ax18a"` (default) or `"pid"`.
+    #[serde(default)]
+    pub joint_controller: JointControllerKind,
+    /// PID proportional gain, N m/rad (`"pid"` only, then required).
+    pub kp: Option<f64>,
+    /// PID integral gain, N m/(rad s) (`"pid"` only, then required).
+    pub ki: Option<f64>,
+    /// PID derivative gain, N m s/rad (`"pid"` only, then required).
+    pub kd: Option<f64>,
+    /// PID output bound, N m (`"pid"` only, then required).
+    pub max_torque_nm: Option<f64>,
 }
 
 /// Terrain kinds.
@@ -282,6 +314,9 @@ pub struct Scenario {
     /// Fault injection settings.
     #[serde(default)]
     pub faults: FaultConfig,
+    /// The servos' position controller.
+    #[serde(default)]
+    pub servos: ServosSection,
     /// Where the scenario came from (file path or built-in name), for error messages.
     #[serde(skip)]
     pub source_name: String,
@@ -398,6 +433,7 @@ impl Scenario {
             }
         };
         self.check_integrator()?;
+        self.check_servos()?;
         if self.plant.model == PlantModel::Planar && self.rig.kind == RigKind::Pulley {
             return Err(self.invalid(
                 "rig",
@@ -708,6 +744,64 @@ impl Scenario {
             angular_velocity: Vector3::zeros(),
             joint_angles,
             joint_rates: [[0.0; 2]; 4],
+        }
+    }
+
+    /// `[servos]`: the PID's four numbers are required with `"pid"`, bounded, and refused with
+    /// `"ax18a"` (where they would do nothing).
+    fn check_servos(&self) -> Result<(), ScenarioError> {
+        let s = &self.servos;
+        let keys = [
+            ("kp", s.kp, 0.0, 1000.0),
+            ("ki", s.ki, 0.0, 1000.0),
+            ("kd", s.kd, 0.0, 100.0),
+            ("max_torque_nm", s.max_torque_nm, 1e-3, 10.0),
+        ];
+        for (key, value, lo, hi) in keys {
+            match (s.joint_controller, value) {
+                (JointControllerKind::Ax18a, Some(_)) => {
+                    return Err(self.invalid(
+                        "servos",
+                        key,
+                        "only with joint_controller = \"pid\" (the AX-18A model has no such gain)",
+                    ))
+                }
+                (JointControllerKind::Pid, None) => {
+                    return Err(self.invalid(
+                        "servos",
+                        key,
+                        "required with joint_controller = \"pid\"",
+                    ))
+                }
+                (JointControllerKind::Pid, Some(v))
+                    if !(v.is_finite() && (lo..=hi).contains(&v)) =>
+                {
+                    return Err(self.invalid("servos", key, &format!("{v} is outside {lo}..={hi}")))
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The simulated servos' parameters: the AX-18A's, with the joint controller of `[servos]`.
+    pub fn servo_params(&self) -> ServoParams {
+        let s = &self.servos;
+        let joint_controller = match (s.joint_controller, s.kp, s.ki, s.kd, s.max_torque_nm) {
+            (JointControllerKind::Pid, Some(kp), Some(ki), Some(kd), Some(max_torque_nm)) => {
+                JointController::Pid(PidGains {
+                    kp,
+                    ki,
+                    kd,
+                    max_torque_nm,
+                })
+            }
+            // Validation refuses "pid" without its four numbers.
+            _ => JointController::Ax18a,
+        };
+        ServoParams {
+            joint_controller,
+            ..ServoParams::default()
         }
     }
 

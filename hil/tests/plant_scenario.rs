@@ -175,3 +175,42 @@ fn a_bad_parameter_file_names_file_line_and_field() {
         Err(ConfigError::Invalid { field, .. }) if field == "foot_contact.mu_dynamic"
     ));
 }
+
+#[test]
+fn the_servos_section_selects_the_joint_controller_of_the_simulated_servos() {
+    use landing_gear_hil::servo::{JointController, PidGains};
+    // Default: the AX-18A's own controller.
+    let ax = Scenario::from_toml_str(GOOD, "flat.toml").unwrap();
+    assert_eq!(ax.servo_params().joint_controller, JointController::Ax18a);
+    // The thesis' Table 5-4 joint PID reaches the servo parameters as written.
+    let text = format!(
+        "{GOOD}\n[servos]\njoint_controller = \"pid\"\nkp = 10.0\nki = 14.0\nkd = 0.4\nmax_torque_nm = 1.76\n"
+    );
+    let pid = Scenario::from_toml_str(&text, "pid.toml").unwrap();
+    assert_eq!(
+        pid.servo_params().joint_controller,
+        JointController::Pid(PidGains {
+            kp: 10.0,
+            ki: 14.0,
+            kd: 0.4,
+            max_torque_nm: 1.76
+        })
+    );
+    // ... and the board built from the scenario runs its servos with it.
+    let board = landing_gear_hil::board::VirtualBoard::new(
+        &pid,
+        landing_gear_protocol::link::Arrangement::Split,
+        1,
+    )
+    .unwrap();
+    assert!(board
+        .servos()
+        .iter()
+        .all(|s| s.params().joint_controller == pid.servo_params().joint_controller));
+    // A gain without "pid" would do nothing: refused, naming its line.
+    let stray = format!("{GOOD}\n[servos]\nkd = 0.4\n");
+    match Scenario::from_toml_str(&stray, "stray.toml") {
+        Err(e) => assert!(e.to_string().contains("servos.kd"), "{e}"),
+        Ok(_) => panic!("a PID gain with the AX-18A model must be refused"),
+    }
+}

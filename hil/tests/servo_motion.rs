@@ -2,7 +2,7 @@
 //! (a test double for the plant: one inertia, semi-implicit Euler at 1 ms, as the plant steps).
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
-use landing_gear_hil::servo::{EmulatedServo, ServoParams};
+use landing_gear_hil::servo::{EmulatedServo, JointController, PidGains, ServoParams};
 use landing_gear_protocol::ax18::{reg, units};
 use landing_gear_protocol::dxl::{ErrorBits, InstructionPacket};
 
@@ -391,4 +391,71 @@ fn a_read_after_any_step_returns_that_steps_present_values() {
         moving_reads += usize::from(word(2) & units::MAGNITUDE_MASK > 0);
     }
     assert!(moving_reads > 20, "the joint must move while it is read");
+}
+
+/// The joint PID of the thesis' 4-legged simulations (Table 5-4), bounded by Table 5-1's 1.76 N m.
+fn thesis_pid_servo_at(ticks: u16) -> (EmulatedServo, Joint) {
+    let params = ServoParams {
+        joint_controller: JointController::Pid(PidGains {
+            kp: 10.0,
+            ki: 14.0,
+            kd: 0.4,
+            max_torque_nm: 1.76,
+        }),
+        ..ServoParams::default()
+    };
+    let angle = units::ticks_to_rad(ticks);
+    let mut s = EmulatedServo::new(1, params, angle);
+    assert!(write(&mut s, reg::TORQUE_ENABLE.address, &[1]).is_empty());
+    (s, Joint::at(angle))
+}
+
+#[test]
+fn the_thesis_pid_joint_holds_a_load_where_the_ax_compliance_controller_gives() {
+    // A constant 0.5 N m load: the AX-18A's proportional controller settles off its goal by the
+    // error its drive needs; the PID integrates the error away. Neither exceeds its torque.
+    let settle = |(mut s, mut j): (EmulatedServo, Joint)| {
+        j.external = -0.5;
+        let mut peak: f64 = 0.0;
+        for _ in 0..5000 {
+            j.step(&mut s);
+            peak = peak.max(s.torque().abs());
+        }
+        (units::ticks_to_rad(512) - j.angle, peak)
+    };
+    let (ax_error, ax_peak) = settle(enabled_servo_at(512));
+    let (pid_error, pid_peak) = settle(thesis_pid_servo_at(512));
+    assert!(ax_error > 0.005, "the AX gives under load: {ax_error} rad");
+    assert!(pid_error.abs() < 1e-3, "the PID holds: {pid_error} rad");
+    assert!(ax_peak <= 1.8 + 1e-9 && pid_peak <= 1.76 + 1e-9);
+}
+
+#[test]
+fn the_thesis_pid_joint_obeys_torque_limit_and_torque_enable() {
+    let (mut s, mut j) = thesis_pid_servo_at(512);
+    // Half of full scale: at most half of 1.76 N m, however large the error.
+    write_u16(&mut s, &reg::TORQUE_LIMIT, 512);
+    j.external = -3.0;
+    let mut peak: f64 = 0.0;
+    for _ in 0..2000 {
+        j.step(&mut s);
+        peak = peak.max(s.torque().abs());
+    }
+    assert!(
+        peak > 0.85 && peak <= 1.76 * 512.0 / 1023.0 + 1e-9,
+        "{peak}"
+    );
+    // Torque off: no torque; on again at rest on its goal: no kick.
+    assert!(write(&mut s, reg::TORQUE_ENABLE.address, &[0]).is_empty());
+    j.step(&mut s);
+    assert_eq!(s.torque(), 0.0);
+    // Put the (far pushed) shaft back at rest inside the range, as a hand would.
+    j.external = 0.0;
+    j.rate = 0.0;
+    j.angle = units::ticks_to_rad(400);
+    j.step(&mut s);
+    write_u16(&mut s, &reg::GOAL_POSITION, 400);
+    assert!(write(&mut s, reg::TORQUE_ENABLE.address, &[1]).is_empty());
+    j.step(&mut s);
+    assert!(s.torque().abs() < 0.05, "fresh start: {}", s.torque());
 }

@@ -40,7 +40,7 @@ use landing_gear_protocol::dxl::{
     BROADCAST_ID,
 };
 
-use super::ServoParams;
+use super::{JointController, PidGains, ServoParams};
 
 /// How long the alarm LED keeps blinking after a refused instruction, s (the RX-28 manual has the
 /// LED go on blinking for 2 s once an error condition is over).
@@ -158,6 +158,8 @@ pub struct EmulatedServo {
     /// converting them every plant step cost about 5 % of a landing's CPU and nothing reads
     /// them between two bus reads.
     present_stale: bool,
+    /// [`JointController::Pid`]: the integral of the angle error, rad s.
+    pid_integral: f64,
 }
 
 impl EmulatedServo {
@@ -191,6 +193,7 @@ impl EmulatedServo {
             rate: 0.0,
             voltage_raw,
             present_stale: false,
+            pid_integral: 0.0,
         };
         s.restart_ram(angle);
         s
@@ -223,6 +226,12 @@ impl EmulatedServo {
         self.rate = 0.0;
         self.present_stale = true;
         self.sync_present();
+        self.restart_pid();
+    }
+
+    /// The PID starts afresh: no integral.
+    fn restart_pid(&mut self) {
+        self.pid_integral = 0.0;
     }
 
     /// Power cycle with the shaft at `angle`: EEPROM kept, RAM re-initialised (this also clears Lock).
@@ -479,6 +488,7 @@ impl EmulatedServo {
         if !was_enabled && self.mem.get_u8(&reg::TORQUE_ENABLE) != 0 {
             // The profile starts from where the shaft is, not from where it was when torque went off.
             self.setpoint = f64::from(self.mem.get(&reg::PRESENT_POSITION));
+            self.restart_pid();
         }
         0
     }
@@ -542,24 +552,33 @@ impl EmulatedServo {
             self.mem.get(&reg::CW_ANGLE_LIMIT) == 0 && self.mem.get(&reg::CCW_ANGLE_LIMIT) == 0;
         let driven = enabled && limit > 0;
 
+        let pid = match self.params.joint_controller {
+            JointController::Pid(gains) if !wheel => Some(gains),
+            _ => None,
+        };
         let (drive, saturated) = if !enabled {
             self.setpoint = p;
+            self.restart_pid();
             (0.0, false)
         } else if wheel {
             (self.wheel_drive(limit), false)
         } else {
             self.advance_setpoint(p, dt);
-            self.compliance_drive(p, limit)
+            match pid {
+                Some(gains) => self.pid_drive(gains, angle, rate, dt, limit),
+                None => self.compliance_drive(p, limit),
+            }
         };
         let drive = if driven { drive } else { 0.0 };
 
         let v = self.params.supply_voltage_v;
         let vr = self.params.rated_voltage_v;
         let w_nl = self.params.no_load_speed_rad_s();
-        let motor = if driven {
-            self.params.stall_torque_nm * (drive * v / vr - rate / w_nl)
-        } else {
-            0.0
+        let motor = match pid {
+            _ if !driven => 0.0,
+            // An ideal torque source, as the thesis' simulations modelled the joints.
+            Some(gains) => drive * gains.max_torque_nm,
+            None => self.params.stall_torque_nm * (drive * v / vr - rate / w_nl),
         };
         self.drive = drive;
         self.torque = if motor.is_finite() { motor } else { 0.0 };
@@ -650,6 +669,35 @@ impl EmulatedServo {
         let punch = f64::from(self.mem.get(&reg::PUNCH).min(limit)) / full;
         let ramp = ((magnitude - margin) / slope).min(1.0);
         (e.signum() * (punch + (l - punch) * ramp), ramp >= 1.0)
+    }
+
+    /// [`JointController::Pid`]: the torque as a signed fraction of `max_torque_nm` (Torque Limit
+    /// scales the bound, as it scales the AX's drive), and whether the output is at its bound.
+    /// The error is the profile's set-point minus the true joint angle (the thesis' simulated
+    /// joints had no encoder quantisation). The thesis names the gains, not the form, so two
+    /// choices are this model's: the derivative acts on the measured rate (velocity feedback,
+    /// the usual form in position servos), and the integral stops while the output is saturated
+    /// in the error's direction (conditional integration: without it a leg held against its stop
+    /// would wind the integral up without bound).
+    fn pid_drive(
+        &mut self,
+        gains: PidGains,
+        angle: f64,
+        rate: f64,
+        dt: f64,
+        limit: u16,
+    ) -> (f64, bool) {
+        let e = units::ticks_to_rad(0) + self.setpoint * units::RAD_PER_TICK - angle;
+        let bound = gains.max_torque_nm * f64::from(limit) / f64::from(units::TORQUE_FULL_SCALE);
+        let u = gains.kp * e + gains.ki * self.pid_integral - gains.kd * rate;
+        let saturated = u.abs() >= bound;
+        if !saturated || u.signum() != e.signum() {
+            self.pid_integral += e * dt;
+        }
+        if !(bound > 0.0 && u.is_finite()) {
+            return (0.0, saturated);
+        }
+        (u.clamp(-bound, bound) / gains.max_torque_nm, saturated)
     }
 
     /// Wheel mode (both angle limits 0): Moving Speed is the drive, bit 10 set = CW.

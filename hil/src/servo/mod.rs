@@ -7,7 +7,9 @@
 //!   register table, with the AX-18A's access rules, factory values and error bits;
 //! * the motor ([`EmulatedServo::motor_torque`], called every plant step): the AX built-in
 //!   position controller shaped by compliance margin, slope and punch, a Moving Speed profile, a DC
-//!   motor with back-EMF, Torque Limit, thermal and overload alarms.
+//!   motor with back-EMF, Torque Limit, thermal and overload alarms; or, for the thesis' own
+//!   simulation set-up (chapter 5), the joint PID of Tables 5-2 to 5-4 ([`JointController::Pid`])
+//!   behind the same control table.
 //!
 //! [`ServoBus`] holds the eight servos of the prototype (ID = 2 * leg + joint + 1), decodes the
 //! bytes a master sends, dispatches them and queues the replies with their return delay.
@@ -39,7 +41,6 @@ mod receiver;
 
 pub use bus::{BusReply, BusStats, ServoBus, SERVO_COUNT};
 pub use emulated::{slope_representative, EmulatedServo, GoalWatch};
-
 use landing_gear_protocol::ax18::units;
 
 /// Physical parameters of an AX-18A (ROBOTIS e-manual AX-18A specifications unless noted).
@@ -69,6 +70,35 @@ pub struct ServoParams {
     pub stall_speed_fraction: f64,
     /// Value of the Firmware Version register (the e-manual gives none).
     pub firmware_version: u8,
+    /// What turns the goal into torque.
+    pub joint_controller: JointController,
+}
+
+/// The position controller inside each servo.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum JointController {
+    /// The AX-18A's own: compliance margin, slope and punch driving a DC motor with back-EMF
+    /// (the prototype, chapter 6).
+    #[default]
+    Ax18a,
+    /// The joint controllers of the thesis' Matlab/Simulink simulations (chapter 5): a PID on the
+    /// joint angle error, its output an ideal torque bounded by the motor's maximum torque.
+    Pid(PidGains),
+}
+
+/// Gains of [`JointController::Pid`]: `tau = kp e + ki int(e) - kd omega` with `e` the set-point
+/// (Goal Position reached through the Moving Speed profile) minus the joint angle in radians and
+/// `omega` the joint rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidGains {
+    /// N m/rad.
+    pub kp: f64,
+    /// N m/(rad s).
+    pub ki: f64,
+    /// N m s/rad.
+    pub kd: f64,
+    /// Output bound at full Torque Limit, N m (Table 5-1: 18 kgf cm, 1.76 N m).
+    pub max_torque_nm: f64,
 }
 
 impl Default for ServoParams {
@@ -85,6 +115,7 @@ impl Default for ServoParams {
             overload_time_s: 1.0,
             stall_speed_fraction: 0.05,
             firmware_version: 1,
+            joint_controller: JointController::Ax18a,
         }
     }
 }
