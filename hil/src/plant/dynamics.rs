@@ -22,20 +22,22 @@
 //! Keeping B and the moving-hip terms makes the model conserve energy (tested) where the
 //! decoupled thesis model would not. The block structure is solved through the 6x6 Schur
 //! complement of the four 2x2 leg blocks: no allocation, no 14x14 factorisation.
+//!
+//! Every leg moves in the body's y-z plane at its hip's x (all joints turn about body x), so a
+//! link's position, velocities and Jacobian columns have a constant x and are stored as y-z pairs
+//! ([`Yz`]), and a leg's 6x2 block B has only three independent rows: with `lin` and `ang` the
+//! linear and angular rows, `lin.x = 0`, `ang.y = -x lin.z`, `ang.z = x lin.y` for the hip's x.
+//! The equations keep those three rows ([`Equations::coupling`] rebuilds B) and the Schur
+//! complement works on them; `tests::structured_equations_match_the_general_form` checks the
+//! result against the general 3-D assembly.
 
-use nalgebra::{Cholesky, Matrix2, Matrix3, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3, Vector6};
 
 use super::kinematics::{self, LEGS};
 use super::params::PlantParams;
 
 /// 6 x 2 coupling block of one leg.
 pub(crate) type Matrix6x2 = SMatrix<f64, 6, 2>;
-
-/// Skew-symmetric cross-product matrix: `skew(a) * b == a.cross(&b)`.
-#[inline]
-fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
-}
 
 /// Inertia of a point mass `m` at `c` about the origin: m (|c|^2 1 - c c^T).
 #[inline]
@@ -49,6 +51,49 @@ pub(crate) fn box_inertia(m: f64, s: &[f64; 3]) -> Matrix3<f64> {
     Matrix3::from_diagonal(&Vector3::new(y2 + z2, x2 + z2, x2 + y2)) * (m / 12.0)
 }
 
+/// The y and z components of a body-frame vector whose x component is known (zero for a
+/// velocity or Jacobian column of a leg, the hip's x for a position on it).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Yz {
+    pub y: f64,
+    pub z: f64,
+}
+
+impl Yz {
+    #[inline]
+    fn new(y: f64, z: f64) -> Yz {
+        Yz { y, z }
+    }
+
+    #[inline]
+    fn scaled(self, k: f64) -> Yz {
+        Yz::new(self.y * k, self.z * k)
+    }
+
+    #[inline]
+    fn plus(self, o: Yz) -> Yz {
+        Yz::new(self.y + o.y, self.z + o.z)
+    }
+
+    /// Dot product with `o`.
+    #[inline]
+    pub fn dot(self, o: Yz) -> f64 {
+        self.y * o.y + self.z * o.z
+    }
+
+    /// Dot product with a full vector (its x meets the zero x of `self`).
+    #[inline]
+    pub fn dot3(self, o: &Vector3<f64>) -> f64 {
+        self.y * o.y + self.z * o.z
+    }
+
+    /// The full vector with x component `x`.
+    #[inline]
+    pub fn with_x(self, x: f64) -> Vector3<f64> {
+        Vector3::new(x, self.y, self.z)
+    }
+}
+
 /// Quantities derived once from the parameters.
 #[derive(Debug, Clone)]
 pub(crate) struct Model {
@@ -60,6 +105,8 @@ pub(crate) struct Model {
     pub c_body: Vector3<f64>,
     /// Body inertia about its own CoM, body frame.
     pub i_body: Matrix3<f64>,
+    /// Body inertia about the body origin.
+    i_body_origin: Matrix3<f64>,
     /// Hip positions, body frame.
     pub hips: [Vector3<f64>; LEGS],
     /// Link lengths L1, L2.
@@ -68,8 +115,8 @@ pub(crate) struct Model {
     pub mass: [f64; 2],
     /// Link inertia about axes through the link CoM across the rod (the joint axis is one).
     pub i_perp: [f64; 2],
-    /// Link inertia about the rod's own axis.
-    pub i_axial: [f64; 2],
+    /// i_perp - the inertia about the rod's own axis.
+    i_diff: [f64; 2],
     /// Reflected rotor inertia per joint.
     pub armature: f64,
 }
@@ -104,55 +151,49 @@ impl Model {
             m_body,
             c_body,
             i_body,
+            i_body_origin: i_body + parallel_axis(m_body, &c_body),
             hips,
             len,
             mass,
             i_perp,
-            i_axial,
+            i_diff: [i_perp[0] - i_axial[0], i_perp[1] - i_axial[1]],
             armature: l.armature,
         }
     }
-
-    /// Link inertia about its CoM in the body frame for a link along u = (0, s, -c): eq. 3.37, the
-    /// principal inertia rotated about the joint (x) axis by the link angle. Written out, since
-    /// i_perp (1 - u u^T) + i_axial u u^T as a general product spends flops on the zeros of u.
-    fn link_inertia(&self, link: usize, s: f64, c: f64) -> Matrix3<f64> {
-        let (ip, d) = (self.i_perp[link], self.i_perp[link] - self.i_axial[link]);
-        let yz = d * s * c;
-        Matrix3::new(
-            ip,
-            0.0,
-            0.0,
-            0.0,
-            ip - d * s * s,
-            yz,
-            0.0,
-            yz,
-            ip - d * c * c,
-        )
-    }
 }
 
-/// Kinematics of one link in the body frame.
+/// Kinematics of one link in the body frame (y-z components; the x of a point is the hip's).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct LinkKin {
     /// CoM position.
-    pub c: Vector3<f64>,
+    pub c: Yz,
     /// CoM velocity relative to the body.
-    pub c_dot: Vector3<f64>,
+    pub c_dot: Yz,
     /// CoM acceleration relative to the body at zero joint acceleration.
-    pub c_ddot_bias: Vector3<f64>,
+    pub c_ddot_bias: Yz,
     /// d c / d q (hip, knee).
-    pub jv: [Vector3<f64>; 2],
+    pub jv: [Yz; 2],
     /// Absolute link rate about x (phi dot).
     pub rate: f64,
-    /// Inertia about the CoM, body frame.
-    pub inertia: Matrix3<f64>,
+    /// Inertia about the CoM, body frame: the yy, yz and zz entries (eq. 3.37, the principal
+    /// inertia rotated about the joint axis x by the link angle); xx is the model's `i_perp`,
+    /// xy and xz are zero.
+    pub inertia_yz: [f64; 3],
+}
+
+impl LinkKin {
+    /// The full inertia about the CoM, with `i_perp` the link's inertia across the rod.
+    fn inertia(&self, i_perp: f64) -> Matrix3<f64> {
+        let [yy, yz, zz] = self.inertia_yz;
+        Matrix3::new(i_perp, 0.0, 0.0, 0.0, yy, yz, 0.0, yz, zz)
+    }
 }
 
 /// Kinematics of one leg in the body frame.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct LegKin {
+    /// The hip's x: every point of the leg has it.
+    pub x: f64,
     /// Upper and lower link.
     pub links: [LinkKin; 2],
     /// Foot position.
@@ -160,7 +201,14 @@ pub(crate) struct LegKin {
     /// Foot velocity relative to the body.
     pub foot_dot: Vector3<f64>,
     /// Foot Jacobian columns (eq. 3.49).
-    pub jfoot: [Vector3<f64>; 2],
+    pub jfoot: [Yz; 2],
+}
+
+impl LegKin {
+    /// CoM of link `k` as a full vector.
+    pub fn link_centre(&self, k: usize) -> Vector3<f64> {
+        self.links[k].c.with_x(self.x)
+    }
 }
 
 /// Forward kinematics (positions, velocities, Jacobians) of leg `leg`.
@@ -168,37 +216,46 @@ pub(crate) struct LegKin {
 pub(crate) fn leg_kinematics(m: &Model, leg: usize, q: [f64; 2], qd: [f64; 2]) -> LegKin {
     let hip = m.hips[leg];
     let (l1, l2) = (m.len[0], m.len[1]);
-    let (phi0, phi1) = (q[0], q[0] + q[1]);
     let (w0, w1) = (qd[0], qd[0] + qd[1]);
     // One sin/cos pair per link: the direction u = (0, s, -c) and its derivative (0, c, s).
-    let (s0, c0) = phi0.sin_cos();
-    let (s1, c1) = phi1.sin_cos();
-    let (u0, u1) = (Vector3::new(0.0, s0, -c0), Vector3::new(0.0, s1, -c1));
-    let (d0, d1) = (Vector3::new(0.0, c0, s0), Vector3::new(0.0, c1, s1));
-    let zero = Vector3::zeros();
-    let jv_up = [d0 * (0.5 * l1), zero];
-    let jv_lo = [d0 * l1 + d1 * (0.5 * l2), d1 * (0.5 * l2)];
-    let jfoot = [d0 * l1 + d1 * l2, d1 * l2];
+    let (s0, c0) = q[0].sin_cos();
+    let (s1, c1) = (q[0] + q[1]).sin_cos();
+    let (u0, u1) = (Yz::new(s0, -c0), Yz::new(s1, -c1));
+    let (d0, d1) = (Yz::new(c0, s0), Yz::new(c1, s1));
+    let h = Yz::new(hip.y, hip.z);
+    let jv_up = [d0.scaled(0.5 * l1), Yz::default()];
+    let jv_lo = [d0.scaled(l1).plus(d1.scaled(0.5 * l2)), d1.scaled(0.5 * l2)];
+    let jfoot = [d0.scaled(l1).plus(d1.scaled(l2)), d1.scaled(l2)];
+    let inertia = |link: usize, s: f64, c: f64| {
+        // i_perp (1 - u u^T) + i_axial u u^T on the y-z entries.
+        let (ip, d) = (m.i_perp[link], m.i_diff[link]);
+        [ip - d * s * s, d * s * c, ip - d * c * c]
+    };
     let upper = LinkKin {
-        c: hip + u0 * (0.5 * l1),
-        c_dot: jv_up[0] * qd[0],
-        c_ddot_bias: u0 * (-0.5 * l1 * w0 * w0),
+        c: h.plus(u0.scaled(0.5 * l1)),
+        c_dot: jv_up[0].scaled(qd[0]),
+        c_ddot_bias: u0.scaled(-0.5 * l1 * w0 * w0),
         jv: jv_up,
         rate: w0,
-        inertia: m.link_inertia(0, s0, c0),
+        inertia_yz: inertia(0, s0, c0),
     };
     let lower = LinkKin {
-        c: hip + u0 * l1 + u1 * (0.5 * l2),
-        c_dot: jv_lo[0] * qd[0] + jv_lo[1] * qd[1],
-        c_ddot_bias: u0 * (-l1 * w0 * w0) + u1 * (-0.5 * l2 * w1 * w1),
+        c: h.plus(u0.scaled(l1)).plus(u1.scaled(0.5 * l2)),
+        c_dot: jv_lo[0].scaled(qd[0]).plus(jv_lo[1].scaled(qd[1])),
+        c_ddot_bias: u0
+            .scaled(-l1 * w0 * w0)
+            .plus(u1.scaled(-0.5 * l2 * w1 * w1)),
         jv: jv_lo,
         rate: w1,
-        inertia: m.link_inertia(1, s1, c1),
+        inertia_yz: inertia(1, s1, c1),
     };
+    let foot = h.plus(u0.scaled(l1)).plus(u1.scaled(l2));
+    let foot_dot = jfoot[0].scaled(qd[0]).plus(jfoot[1].scaled(qd[1]));
     LegKin {
+        x: hip.x,
         links: [upper, lower],
-        foot: hip + u0 * l1 + u1 * l2,
-        foot_dot: jfoot[0] * qd[0] + jfoot[1] * qd[1],
+        foot: foot.with_x(hip.x),
+        foot_dot: foot_dot.with_x(0.0),
         jfoot,
     }
 }
@@ -209,8 +266,8 @@ pub(crate) fn centre_of_mass(m: &Model, legs: &[LegKin; LEGS]) -> (Vector3<f64>,
     let mut rate = Vector3::zeros();
     for leg in legs {
         for (k, link) in leg.links.iter().enumerate() {
-            first += link.c * m.mass[k];
-            rate += link.c_dot * m.mass[k];
+            first += leg.link_centre(k) * m.mass[k];
+            rate += link.c_dot.with_x(0.0) * m.mass[k];
         }
     }
     (first / m.m_total, rate / m.m_total)
@@ -222,24 +279,32 @@ pub(crate) fn composite_inertia(m: &Model, legs: &[LegKin; LEGS]) -> Matrix3<f64
     let mut i = m.i_body + parallel_axis(m.m_body, &(m.c_body - com));
     for leg in legs {
         for (k, link) in leg.links.iter().enumerate() {
-            i += link.inertia + parallel_axis(m.mass[k], &(link.c - com));
+            i += link.inertia(m.i_perp[k]) + parallel_axis(m.mass[k], &(leg.link_centre(k) - com));
         }
     }
     i
 }
 
+/// Symmetric 3x3 as its upper triangle: 00, 01, 02, 11, 12, 22.
+type Sym3 = [f64; 6];
+
 /// The assembled equations of motion for one state.
 #[derive(Debug, Clone)]
 pub(crate) struct Equations {
-    pub m_bb: SMatrix<f64, 6, 6>,
-    pub b: [Matrix6x2; LEGS],
-    pub d: [Matrix2<f64>; LEGS],
+    /// Per leg the three independent rows of B (lin.y, lin.z, ang.x), one column per joint
+    /// (see the module notes).
+    p: [[[f64; 3]; 2]; LEGS],
+    /// Per leg the hip's x, which gives B's other rows.
+    hip_x: [f64; LEGS],
+    /// Per leg D as d00, d01, d11.
+    d: [[f64; 3]; LEGS],
     pub q_b: Vector6<f64>,
     pub q_q: [Vector2<f64>; LEGS],
     /// First moment of mass about the body origin, accumulated while assembling.
     first: Vector3<f64>,
-    /// Rotational inertia about the body origin, accumulated while assembling.
-    i_o: Matrix3<f64>,
+    /// Rotational inertia about the body origin (upper triangle), accumulated while assembling.
+    i_o: Sym3,
+    m_total: f64,
     w: Vector3<f64>,
     w_cross_v: Vector3<f64>,
     g_b: Vector3<f64>,
@@ -259,12 +324,11 @@ impl Equations {
         for (leg, lk) in legs.iter().enumerate() {
             eq.add_leg(m, leg, lk);
         }
-        eq.finish(m);
         eq
     }
 
-    /// Start with the body's own contribution; add the legs with [`Self::add_leg`], then call
-    /// [`Self::finish`] before solving.
+    /// Start with the body's own contribution; add the legs with [`Self::add_leg`] (every leg
+    /// before solving).
     #[inline]
     pub fn begin(m: &Model, v: &Vector3<f64>, w: &Vector3<f64>, g_b: &Vector3<f64>) -> Equations {
         let w_cross_v = w.cross(v);
@@ -272,14 +336,23 @@ impl Equations {
         let a = w_cross_v + w.cross(&w.cross(&m.c_body));
         let f = (g_b - a) * m.m_body;
         let t = m.c_body.cross(&f) - w.cross(&(m.i_body * w));
+        let i = &m.i_body_origin;
         Equations {
-            m_bb: SMatrix::zeros(),
-            b: [Matrix6x2::zeros(); LEGS],
-            d: [Matrix2::zeros(); LEGS],
+            p: [[[0.0; 3]; 2]; LEGS],
+            hip_x: [0.0; LEGS],
+            d: [[0.0; 3]; LEGS],
             q_b: Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z),
             q_q: [Vector2::zeros(); LEGS],
             first: m.c_body * m.m_body,
-            i_o: m.i_body + parallel_axis(m.m_body, &m.c_body),
+            i_o: [
+                i[(0, 0)],
+                i[(0, 1)],
+                i[(0, 2)],
+                i[(1, 1)],
+                i[(1, 2)],
+                i[(2, 2)],
+            ],
+            m_total: m.m_total,
             w: *w,
             w_cross_v,
             g_b: *g_b,
@@ -287,61 +360,136 @@ impl Equations {
     }
 
     /// Add leg `leg` with kinematics `lk`: its links' inertia, the coupling block and the bias
-    /// forces.
+    /// forces. Written out on the nonzero entries: every vector of the leg has x = 0 (velocities,
+    /// Jacobian columns) or x = the hip's x (positions), and the link inertia has zero xy, xz.
     #[inline]
     pub fn add_leg(&mut self, m: &Model, leg: usize, lk: &LegKin) {
-        let w = self.w;
-        let mut bl = Matrix6x2::zeros();
-        let mut dl = Matrix2::identity() * m.armature;
-        let mut ql = Vector2::zeros();
+        let (w, wxv, g) = (self.w, self.w_cross_v, self.g_b);
+        let ww = w.norm_squared();
+        let x = lk.x;
+        // B's rows lin.y, lin.z, ang.x per joint; D as d00, d01, d11; the leg's bias force, its
+        // moment about the body origin and its generalised forces.
+        let mut p = [[0.0; 3]; 2];
+        let mut d = [m.armature, 0.0, m.armature];
+        let mut ql = [0.0; 2];
+        let (mut f_sum, mut t_sum) = (Vector3::zeros(), Vector3::zeros());
+        // Mass moments of the leg: sum m c.y, m c.z, m c.y^2, m c.y c.z, m c.z^2, and the links'
+        // own inertia yy, yz, zz.
+        let (mut my, mut mz, mut myy, mut myz, mut mzz) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut i_links = [0.0; 3];
         for (k, link) in lk.links.iter().enumerate() {
-            let ml = m.mass[k];
-            self.first += link.c * ml;
-            self.i_o += link.inertia + parallel_axis(ml, &link.c);
-            // Inertial acceleration of the link CoM at zero generalised acceleration.
-            let a = self.w_cross_v
-                + w.cross(&w.cross(&link.c))
-                + w.cross(&link.c_dot) * 2.0
-                + link.c_ddot_bias;
-            let f = (self.g_b - a) * ml;
-            // The link turns about x relative to the body: w_rel = rate x, and the link inertia's
-            // x column is (i_perp, 0, 0) (see `Model::link_inertia`), written out for speed.
-            let w_link = Vector3::new(w.x + link.rate, w.y, w.z);
-            let alpha = Vector3::new(0.0, w.z * link.rate, -w.y * link.rate);
-            let n = -(link.inertia * alpha + w_link.cross(&(link.inertia * w_link)));
-            let t = link.c.cross(&f) + n;
-            self.q_b += Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z);
-            let i_x = Vector3::new(link.inertia[(0, 0)], 0.0, 0.0);
+            let (ml, ip) = (m.mass[k], m.i_perp[k]);
+            let (cy, cz) = (link.c.y, link.c.z);
+            let (vy, vz) = (link.c_dot.y, link.c_dot.z);
+            let (mcy, mcz) = (ml * cy, ml * cz);
+            my += mcy;
+            mz += mcz;
+            myy += mcy * cy;
+            myz += mcy * cz;
+            mzz += mcz * cz;
+            let [iyy, iyz, izz] = link.inertia_yz;
+            i_links[0] += iyy;
+            i_links[1] += iyz;
+            i_links[2] += izz;
+            // Inertial acceleration of the link CoM at zero generalised acceleration:
+            // w x v + w x (w x c) + 2 w x c_dot + c_ddot_bias, with w x (w x c) = w (w.c) - c |w|^2.
+            let wc = w.x * x + w.y * cy + w.z * cz;
+            let ax = wxv.x + w.x * wc - x * ww + 2.0 * (w.y * vz - w.z * vy);
+            let ay = wxv.y + w.y * wc - cy * ww - 2.0 * w.x * vz + link.c_ddot_bias.y;
+            let az = wxv.z + w.z * wc - cz * ww + 2.0 * w.x * vy + link.c_ddot_bias.z;
+            let f = Vector3::new(ml * (g.x - ax), ml * (g.y - ay), ml * (g.z - az));
+            // The link turns about x relative to the body: w_link = w + rate x, and the link's
+            // angular acceleration at zero joint acceleration alpha = w x (rate x) =
+            // (0, w.z rate, -w.y rate). Moment n = -(I alpha + w_link x (I w_link)).
+            let r = link.rate;
+            let wlx = w.x + r;
+            let (hx, hy, hz) = (ip * wlx, iyy * w.y + iyz * w.z, iyz * w.y + izz * w.z);
+            let (al_y, al_z) = (w.z * r, -w.y * r);
+            let n = Vector3::new(
+                -(w.y * hz - w.z * hy),
+                -(iyy * al_y + iyz * al_z + w.z * hx - wlx * hz),
+                -(iyz * al_y + izz * al_z + wlx * hy - w.y * hx),
+            );
+            f_sum += f;
+            t_sum += Vector3::new(cy * f.z - cz * f.y, cz * f.x - x * f.z, x * f.y - cy * f.x) + n;
             // Joints moving this link: the hip moves both, the knee only the lower one.
             for j in 0..=k {
                 let jv = link.jv[j];
-                let lin = jv * ml;
-                let ang = link.c.cross(&lin) + i_x;
-                for r in 0..3 {
-                    bl[(r, j)] += lin[r];
-                    bl[(r + 3, j)] += ang[r];
-                }
-                for jj in 0..=k {
-                    dl[(j, jj)] += ml * jv.dot(&link.jv[jj]) + i_x.x;
-                }
-                ql[j] += jv.dot(&f) + n.x;
+                let (ly, lz) = (ml * jv.y, ml * jv.z);
+                p[j][0] += ly;
+                p[j][1] += lz;
+                p[j][2] += cy * lz - cz * ly + ip;
+                ql[j] += jv.dot3(&f) + n.x;
+            }
+            let j0 = link.jv[0];
+            d[0] += ml * j0.dot(j0) + ip;
+            if k == 1 {
+                let j1 = link.jv[1];
+                d[1] += ml * j0.dot(j1) + ip;
+                d[2] += ml * j1.dot(j1) + ip;
             }
         }
-        self.b[leg] = bl;
-        self.d[leg] = dl;
-        self.q_q[leg] += ql;
+        // The leg's mass moments about the body origin, with c.x = x for every link.
+        let m_leg = m.mass[0] + m.mass[1];
+        self.first += Vector3::new(m_leg * x, my, mz);
+        let mxx = m_leg * x * x;
+        let io = &mut self.i_o;
+        // sum I_link + m (|c|^2 1 - c c^T)
+        io[0] += m.i_perp[0] + m.i_perp[1] + myy + mzz;
+        io[1] -= x * my;
+        io[2] -= x * mz;
+        io[3] += i_links[0] + mxx + mzz;
+        io[4] += i_links[1] - myz;
+        io[5] += i_links[2] + mxx + myy;
+        self.q_b += Vector6::new(f_sum.x, f_sum.y, f_sum.z, t_sum.x, t_sum.y, t_sum.z);
+        self.p[leg] = p;
+        self.hip_x[leg] = x;
+        self.d[leg] = d;
+        self.q_q[leg] += Vector2::new(ql[0], ql[1]);
     }
 
-    /// Build the body block of the mass matrix from the accumulated mass distribution.
+    /// The body block M_bb of the mass matrix, row-major: [m 1, -[c]x; [c]x, I_o] with c the
+    /// first moment and I_o the rotational inertia about the body origin.
     #[inline]
-    pub fn finish(&mut self, m: &Model) {
-        let s = skew(&self.first);
-        self.m_bb
-            .fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(Matrix3::identity() * m.m_total));
-        self.m_bb.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-s));
-        self.m_bb.fixed_view_mut::<3, 3>(3, 0).copy_from(&s);
-        self.m_bb.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.i_o);
+    fn body_block(&self) -> [[f64; 6]; 6] {
+        let (c, i) = (self.first, self.i_o);
+        let mt = self.m_total;
+        [
+            [mt, 0.0, 0.0, 0.0, c.z, -c.y],
+            [0.0, mt, 0.0, -c.z, 0.0, c.x],
+            [0.0, 0.0, mt, c.y, -c.x, 0.0],
+            [0.0, -c.z, c.y, i[0], i[1], i[2]],
+            [c.z, 0.0, -c.x, i[1], i[3], i[4]],
+            [-c.y, c.x, 0.0, i[2], i[4], i[5]],
+        ]
+    }
+
+    /// The body block M_bb of the mass matrix.
+    pub fn m_bb(&self) -> SMatrix<f64, 6, 6> {
+        let b = self.body_block();
+        SMatrix::<f64, 6, 6>::from_fn(|r, c| b[r][c])
+    }
+
+    /// The 6x2 coupling block B of leg `leg` (body rows, joint columns).
+    pub fn coupling(&self, leg: usize) -> Matrix6x2 {
+        let (p, x) = (&self.p[leg], self.hip_x[leg]);
+        Matrix6x2::from_fn(|r, j| {
+            let c = &p[j];
+            match r {
+                1 => c[0],
+                2 => c[1],
+                3 => c[2],
+                4 => -x * c[1],
+                5 => x * c[0],
+                _ => 0.0,
+            }
+        })
+    }
+
+    /// The 2x2 block D of leg `leg`.
+    pub fn leg_inertia(&self, leg: usize) -> Matrix2<f64> {
+        let [d00, d01, d11] = self.d[leg];
+        Matrix2::new(d00, d01, d01, d11)
     }
 
     /// Add a force `f` (body coordinates) acting at body-fixed point `p`.
@@ -361,7 +509,7 @@ impl Equations {
     #[inline]
     pub fn add_foot_force(&mut self, leg: usize, lk: &LegKin, f: &Vector3<f64>) {
         self.add_body_force(&lk.foot, f);
-        self.q_q[leg] += Vector2::new(lk.jfoot[0].dot(f), lk.jfoot[1].dot(f));
+        self.q_q[leg] += Vector2::new(lk.jfoot[0].dot3(f), lk.jfoot[1].dot3(f));
     }
 
     /// Add a force `f` (body coordinates) acting at the moving system CoM `com`, whose
@@ -378,37 +526,303 @@ impl Equations {
             for (k, link) in lk.links.iter().enumerate() {
                 let share = m.mass[k] / m.m_total;
                 for j in 0..=k {
-                    self.q_q[leg][j] += share * link.jv[j].dot(f);
+                    self.q_q[leg][j] += share * link.jv[j].dot3(f);
                 }
             }
         }
     }
 
-    /// Solve for (udot_b, qddot) by eliminating the leg blocks (Schur complement).
+    /// Solve for (udot_b, qddot) by eliminating the leg blocks (Schur complement
+    /// S = M_bb - sum B D^-1 B^T). With B's rows as in the module notes, B D^-1 B^T of a leg is
+    /// K = P D^-1 P^T (3x3, P the three independent rows) spread over the 6x6 with factors
+    /// 1, x and x^2 of the hip's x, so the legs' K, x K and x^2 K are summed and spread once.
     #[inline]
     pub fn solve(&self) -> Option<(Vector6<f64>, [Vector2<f64>; LEGS])> {
-        let mut s = self.m_bb;
-        let mut rhs = self.q_b;
-        let mut d_inv = [Matrix2::zeros(); LEGS];
-        for (((inv, d), b), q) in d_inv.iter_mut().zip(&self.d).zip(&self.b).zip(&self.q_q) {
-            *inv = d.try_inverse()?;
-            let bd = b * *inv;
-            s -= bd * b.transpose();
-            rhs -= bd * q;
+        let mut k0: Sym3 = [0.0; 6];
+        let mut k1: Sym3 = [0.0; 6];
+        let mut k2: Sym3 = [0.0; 6];
+        let (mut r0, mut r1) = ([0.0; 3], [0.0; 3]);
+        let mut d_inv = [[0.0; 3]; LEGS];
+        for (leg, inv) in d_inv.iter_mut().enumerate() {
+            let [d00, d01, d11] = self.d[leg];
+            let det = d00 * d11 - d01 * d01;
+            if det == 0.0 {
+                return None;
+            }
+            let inv_det = 1.0 / det;
+            let (e00, e01, e11) = (d11 * inv_det, -d01 * inv_det, d00 * inv_det);
+            *inv = [e00, e01, e11];
+            let [a, b] = &self.p[leg];
+            let q = &self.q_q[leg];
+            // P D^-1, row by row.
+            let pd: [[f64; 2]; 3] =
+                std::array::from_fn(|i| [a[i] * e00 + b[i] * e01, a[i] * e01 + b[i] * e11]);
+            let kk: Sym3 = [
+                pd[0][0] * a[0] + pd[0][1] * b[0],
+                pd[0][0] * a[1] + pd[0][1] * b[1],
+                pd[0][0] * a[2] + pd[0][1] * b[2],
+                pd[1][0] * a[1] + pd[1][1] * b[1],
+                pd[1][0] * a[2] + pd[1][1] * b[2],
+                pd[2][0] * a[2] + pd[2][1] * b[2],
+            ];
+            let x = self.hip_x[leg];
+            let x2 = x * x;
+            for e in 0..6 {
+                k0[e] += kk[e];
+                k1[e] += x * kk[e];
+                k2[e] += x2 * kk[e];
+            }
+            for i in 0..3 {
+                let r = pd[i][0] * q[0] + pd[i][1] * q[1];
+                r0[i] += r;
+                r1[i] += x * r;
+            }
         }
-        let ub = Cholesky::new(s)?.solve(&rhs);
-        let qdd =
-            std::array::from_fn(|leg| d_inv[leg] * (self.q_q[leg] - self.b[leg].transpose() * ub));
+        // Rows of B: 1 = P0, 2 = P1, 3 = P2, 4 = -x P1, 5 = x P0 (row 0 is zero); only the
+        // lower triangle of S is formed, which is all the factorisation reads.
+        let mut s = self.body_block();
+        s[1][1] -= k0[0];
+        s[2][1] -= k0[1];
+        s[3][1] -= k0[2];
+        s[4][1] += k1[1];
+        s[5][1] -= k1[0];
+        s[2][2] -= k0[3];
+        s[3][2] -= k0[4];
+        s[4][2] += k1[3];
+        s[5][2] -= k1[1];
+        s[3][3] -= k0[5];
+        s[4][3] += k1[4];
+        s[5][3] -= k1[2];
+        s[4][4] -= k2[3];
+        s[5][4] += k2[1];
+        s[5][5] -= k2[0];
+        let mut rhs = [
+            self.q_b[0],
+            self.q_b[1] - r0[0],
+            self.q_b[2] - r0[1],
+            self.q_b[3] - r0[2],
+            self.q_b[4] + r1[1],
+            self.q_b[5] - r1[0],
+        ];
+        cholesky_solve(&mut s, &mut rhs)?;
+        let ub = Vector6::from_column_slice(&rhs);
+        let qdd = std::array::from_fn(|leg| {
+            let x = self.hip_x[leg];
+            // T^T ub: the body speeds seen by the three independent rows.
+            let y = [ub[1] + x * ub[5], ub[2] - x * ub[4], ub[3]];
+            let [a, b] = &self.p[leg];
+            let z0 = self.q_q[leg][0] - (a[0] * y[0] + a[1] * y[1] + a[2] * y[2]);
+            let z1 = self.q_q[leg][1] - (b[0] * y[0] + b[1] * y[1] + b[2] * y[2]);
+            let [e00, e01, e11] = d_inv[leg];
+            Vector2::new(e00 * z0 + e01 * z1, e01 * z0 + e11 * z1)
+        });
         Some((ub, qdd))
     }
 
     /// Kinetic energy 1/2 u^T M u for body speeds `ub` and joint rates `qd`.
     pub fn kinetic_energy(&self, ub: &Vector6<f64>, qd: &[[f64; 2]; LEGS]) -> f64 {
-        let mut e = 0.5 * ub.dot(&(self.m_bb * ub));
-        for ((b, d), rates) in self.b.iter().zip(&self.d).zip(qd) {
+        let mut e = 0.5 * ub.dot(&(self.m_bb() * ub));
+        for (leg, rates) in qd.iter().enumerate() {
             let q = Vector2::new(rates[0], rates[1]);
-            e += ub.dot(&(b * q)) + 0.5 * q.dot(&(d * q));
+            e += ub.dot(&(self.coupling(leg) * q)) + 0.5 * q.dot(&(self.leg_inertia(leg) * q));
         }
         e
+    }
+}
+
+/// Solve `a x = b` in place for a symmetric positive definite 6x6 `a` given by its lower
+/// triangle (overwritten with the Cholesky factor L, a = L L^T); `b` becomes x. `None` if `a` is
+/// not positive definite (or not finite).
+#[inline]
+#[allow(clippy::needless_range_loop)]
+fn cholesky_solve(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> Option<()> {
+    for j in 0..6 {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        let l = d.sqrt();
+        a[j][j] = l;
+        let inv = 1.0 / l;
+        for i in j + 1..6 {
+            let mut v = a[i][j];
+            for k in 0..j {
+                v -= a[i][k] * a[j][k];
+            }
+            a[i][j] = v * inv;
+        }
+    }
+    // L y = b, then L^T x = y.
+    for i in 0..6 {
+        let mut v = b[i];
+        for k in 0..i {
+            v -= a[i][k] * b[k];
+        }
+        b[i] = v / a[i][i];
+    }
+    for i in (0..6).rev() {
+        let mut v = b[i];
+        for k in i + 1..6 {
+            v -= a[k][i] * b[k];
+        }
+        b[i] = v / a[i][i];
+    }
+    Some(())
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+
+    fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+        Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+    }
+
+    /// The general form: each link's CoM, velocities and Jacobians as 3-vectors from
+    /// `kinematics` (u = (0, sin, -cos) per link), its inertia as the full rotated tensor, and
+    /// the equations summed with general 3x3 / 6x2 products; the 14x14 system solved densely.
+    fn general_solution(
+        m: &Model,
+        q: &[[f64; 2]; LEGS],
+        qd: &[[f64; 2]; LEGS],
+        v: &Vector3<f64>,
+        w: &Vector3<f64>,
+        g: &Vector3<f64>,
+        tau: &[[f64; 2]; LEGS],
+    ) -> (SMatrix<f64, 14, 14>, SMatrix<f64, 14, 1>) {
+        let mut mm = SMatrix::<f64, 14, 14>::zeros();
+        let mut rhs = SMatrix::<f64, 14, 1>::zeros();
+        let wxv = w.cross(v);
+        let a = wxv + w.cross(&w.cross(&m.c_body));
+        let f = (g - a) * m.m_body;
+        let t = m.c_body.cross(&f) - w.cross(&(m.i_body * w));
+        let mut first = m.c_body * m.m_body;
+        let mut i_o = m.i_body + parallel_axis(m.m_body, &m.c_body);
+        for r in 0..3 {
+            rhs[r] += f[r];
+            rhs[r + 3] += t[r];
+        }
+        for leg in 0..LEGS {
+            let hip = m.hips[leg];
+            let (l1, l2) = (m.len[0], m.len[1]);
+            let phi = [q[leg][0], q[leg][0] + q[leg][1]];
+            let rate = [qd[leg][0], qd[leg][0] + qd[leg][1]];
+            let u = phi.map(kinematics::link_direction);
+            let du = phi.map(kinematics::link_direction_derivative);
+            let jv = [
+                [du[0] * (0.5 * l1), Vector3::zeros()],
+                [du[0] * l1 + du[1] * (0.5 * l2), du[1] * (0.5 * l2)],
+            ];
+            let c = [hip + u[0] * (0.5 * l1), hip + u[0] * l1 + u[1] * (0.5 * l2)];
+            let bias = [
+                u[0] * (-0.5 * l1 * rate[0] * rate[0]),
+                u[0] * (-l1 * rate[0] * rate[0]) + u[1] * (-0.5 * l2 * rate[1] * rate[1]),
+            ];
+            for k in 0..2 {
+                let ml = m.mass[k];
+                let c_dot = jv[k][0] * qd[leg][0] + jv[k][1] * qd[leg][1];
+                let uu = u[k] * u[k].transpose();
+                let ia = m.i_perp[k] - m.i_diff[k];
+                let inertia = (Matrix3::identity() - uu) * m.i_perp[k] + uu * ia;
+                first += c[k] * ml;
+                i_o += inertia + parallel_axis(ml, &c[k]);
+                let acc = wxv + w.cross(&w.cross(&c[k])) + w.cross(&c_dot) * 2.0 + bias[k];
+                let f = (g - acc) * ml;
+                let w_link = w + Vector3::x() * rate[k];
+                let alpha = w.cross(&(Vector3::x() * rate[k]));
+                let n = -(inertia * alpha + w_link.cross(&(inertia * w_link)));
+                let t = c[k].cross(&f) + n;
+                for r in 0..3 {
+                    rhs[r] += f[r];
+                    rhs[r + 3] += t[r];
+                }
+                for j in 0..=k {
+                    let col = 6 + 2 * leg + j;
+                    let lin = jv[k][j] * ml;
+                    let ang = c[k].cross(&lin) + inertia * Vector3::x();
+                    for r in 0..3 {
+                        mm[(r, col)] += lin[r];
+                        mm[(col, r)] += lin[r];
+                        mm[(r + 3, col)] += ang[r];
+                        mm[(col, r + 3)] += ang[r];
+                    }
+                    for jj in 0..=k {
+                        mm[(col, 6 + 2 * leg + jj)] +=
+                            ml * jv[k][j].dot(&jv[k][jj]) + (inertia * Vector3::x()).x;
+                    }
+                    rhs[col] += jv[k][j].dot(&f) + n.x;
+                }
+            }
+            for j in 0..2 {
+                let col = 6 + 2 * leg + j;
+                mm[(col, col)] += m.armature;
+                rhs[col] += tau[leg][j];
+            }
+        }
+        let s = skew(&first);
+        for r in 0..3 {
+            mm[(r, r)] += m.m_total;
+            for cc in 0..3 {
+                mm[(r, cc + 3)] -= s[(r, cc)];
+                mm[(r + 3, cc)] += s[(r, cc)];
+                mm[(r + 3, cc + 3)] += i_o[(r, cc)];
+            }
+        }
+        (mm, rhs)
+    }
+
+    #[test]
+    fn structured_equations_match_the_general_form() {
+        let m = Model::new(&PlantParams::thesis());
+        let q = [[0.9, -1.3], [-1.2, 0.4], [0.3, -0.7], [-0.5, 1.9]];
+        let qd = [[1.5, -2.0], [0.7, 3.1], [-2.2, 0.9], [0.4, -1.1]];
+        let tau = [[0.3, -0.2], [0.1, 0.4], [-0.5, 0.2], [0.05, -0.3]];
+        let v = Vector3::new(0.3, -0.4, -1.2);
+        let w = Vector3::new(0.8, -1.7, 0.6);
+        let g = Vector3::new(1.1, -2.3, -9.4);
+        let legs = std::array::from_fn(|leg| leg_kinematics(&m, leg, q[leg], qd[leg]));
+        let mut eq = Equations::assemble(&m, &legs, &v, &w, &g);
+        for leg in 0..LEGS {
+            eq.q_q[leg] += Vector2::new(tau[leg][0], tau[leg][1]);
+        }
+        let (mm, rhs) = general_solution(&m, &q, &qd, &v, &w, &g, &tau);
+        // The mass matrix and forces, entry by entry.
+        let mut built = SMatrix::<f64, 14, 14>::zeros();
+        built.fixed_view_mut::<6, 6>(0, 0).copy_from(&eq.m_bb());
+        for leg in 0..LEGS {
+            let b = eq.coupling(leg);
+            built.fixed_view_mut::<6, 2>(0, 6 + 2 * leg).copy_from(&b);
+            built
+                .fixed_view_mut::<2, 6>(6 + 2 * leg, 0)
+                .copy_from(&b.transpose());
+            built
+                .fixed_view_mut::<2, 2>(6 + 2 * leg, 6 + 2 * leg)
+                .copy_from(&eq.leg_inertia(leg));
+        }
+        assert!((built - mm).abs().max() < 1e-14 * mm.abs().max());
+        for r in 0..6 {
+            assert!((eq.q_b[r] - rhs[r]).abs() < 1e-12, "q_b[{r}]");
+        }
+        for leg in 0..LEGS {
+            for j in 0..2 {
+                assert!((eq.q_q[leg][j] - rhs[6 + 2 * leg + j]).abs() < 1e-12);
+            }
+        }
+        // The Schur-complement solve against a dense LU of the whole system.
+        let dense = mm.lu().solve(&rhs).unwrap();
+        let (ub, qdd) = eq.solve().unwrap();
+        let scale = dense.abs().max();
+        for r in 0..6 {
+            assert!((ub[r] - dense[r]).abs() < 1e-10 * scale, "ub[{r}]");
+        }
+        for leg in 0..LEGS {
+            for j in 0..2 {
+                assert!((qdd[leg][j] - dense[6 + 2 * leg + j]).abs() < 1e-10 * scale);
+            }
+        }
     }
 }

@@ -443,9 +443,31 @@ impl State {
     }
 }
 
+/// What an evaluation of the committed state takes from the last commit instead of computing it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Reuse {
+    /// Nothing: the state is not the committed one.
+    Nothing,
+    /// The leg kinematics (the same numbers); the foot forces are evaluated afresh, on copies of
+    /// the committed contact states.
+    Kinematics,
+    /// The leg kinematics and the committed foot forces (leapfrog's first sub-step).
+    KinematicsAndForces,
+}
+
 /// Leg kinematics of state `s`.
 fn leg_kinematics_of(model: &Model, s: &State) -> [LegKin; LEGS] {
-    std::array::from_fn(|leg| dynamics::leg_kinematics(model, leg, s.q[leg], s.qd[leg]))
+    let mut legs = [LegKin::default(); LEGS];
+    fill_leg_kinematics(model, s, &mut legs);
+    legs
+}
+
+/// Leg kinematics of state `s` into `legs`: in place, since building each leg aside (as
+/// `std::array::from_fn` did) copied it four times (callgrind: 16 memcpy calls an evaluation).
+fn fill_leg_kinematics(model: &Model, s: &State, legs: &mut [LegKin; LEGS]) {
+    for (leg, lk) in legs.iter_mut().enumerate() {
+        *lk = dynamics::leg_kinematics(model, leg, s.q[leg], s.qd[leg]);
+    }
 }
 
 /// The simulated landing gear.
@@ -664,35 +686,40 @@ impl Plant {
     /// Time derivative of state `s` under `joint_torque`. Contact anchors are those of the last
     /// committed step (a stage may re-anchor its own copy). `None` if the equations are singular.
     fn evaluate(&self, s: &State, joint_torque: &[[f64; 2]; 4]) -> Option<Evaluation> {
-        self.evaluate_with(s, joint_torque, false)
+        self.evaluate_with(s, joint_torque, Reuse::Nothing)
     }
 
-    /// [`Self::evaluate`]; with `committed` the state is the committed one (`self.s`) and the
-    /// leg kinematics and foot forces of the last commit are reused instead of recomputed.
+    /// [`Self::evaluate`], taking from the last commit what `reuse` says (only for the committed
+    /// state itself, `self.s`).
     fn evaluate_with(
         &self,
         s: &State,
         joint_torque: &[[f64; 2]; 4],
-        committed: bool,
+        reuse: Reuse,
     ) -> Option<Evaluation> {
         let rot = s.orientation.to_rotation_matrix();
         let g_b = rot.inverse_transform_vector(&Vector3::new(0.0, 0.0, -self.params.gravity));
         let mut eq = Equations::begin(&self.model, &s.v, &s.w, &g_b);
-        // One leg at a time: its kinematics, its share of the equations, its foot contact (on a
-        // copy of the contact state: anchors move only when a step is committed).
-        for (leg, torque) in joint_torque.iter().enumerate() {
-            // By reference: the committed kinematics (about 500 bytes a leg) is not copied.
-            let computed;
-            let (lk, force) = if committed {
+        // By reference: the committed kinematics is not copied.
+        let mut computed = [LegKin::default(); LEGS];
+        let legs = if reuse == Reuse::Nothing {
+            fill_leg_kinematics(&self.model, s, &mut computed);
+            &computed
+        } else {
+            &self.legs
+        };
+        // One leg at a time: its share of the equations, its foot contact (on a copy of the
+        // contact state: anchors move only when a step is committed).
+        for ((leg, torque), lk) in joint_torque.iter().enumerate().zip(legs) {
+            let force = if reuse == Reuse::KinematicsAndForces {
                 let c = &self.feet[leg];
-                (&self.legs[leg], c.in_contact.then_some(c.force))
+                c.in_contact.then_some(c.force)
             } else {
-                computed = dynamics::leg_kinematics(&self.model, leg, s.q[leg], s.qd[leg]);
                 let mut contact = self.feet[leg];
-                let p = s.position + rot * computed.foot;
-                let vel = rot * (s.v + s.w.cross(&computed.foot) + computed.foot_dot);
+                let p = s.position + rot * lk.foot;
+                let vel = rot * (s.v + s.w.cross(&lk.foot) + lk.foot_dot);
                 contact.update(&self.params.foot_contact, &self.terrain, &p, &vel);
-                (&computed, contact.in_contact.then_some(contact.force))
+                contact.in_contact.then_some(contact.force)
             };
             eq.add_leg(&self.model, leg, lk);
             if let Some(force) = force {
@@ -703,7 +730,6 @@ impl Plant {
                 eq.q_q[leg][j] += tau + self.params.legs.passive_torque(s.q[leg][j], s.qd[leg][j]);
             }
         }
-        eq.finish(&self.model);
         // The box can only touch the terrain if its bounding sphere does.
         if !self.terrain.clear_of(&s.position, self.body_radius) {
             for bp in &self.body_points {
@@ -728,8 +754,7 @@ impl Plant {
                 eq.add_body_force(&p.attachment, &f);
             }
             Rig::Thrust(t) => {
-                let legs = leg_kinematics_of(&self.model, s);
-                let (com, com_rate) = dynamics::centre_of_mass(&self.model, &legs);
+                let (com, com_rate) = dynamics::centre_of_mass(&self.model, legs);
                 let zdot = Self::point_velocity(s, &com, &com_rate).z;
                 thrust = t.magnitude(
                     self.rig_state.touchdown_time,
@@ -737,7 +762,7 @@ impl Plant {
                     zdot,
                     self.model.m_total * self.params.gravity,
                 );
-                eq.add_com_force(&self.model, &legs, &com, &(Vector3::z() * thrust));
+                eq.add_com_force(&self.model, legs, &com, &(Vector3::z() * thrust));
                 if let Some(hold) = &t.hold {
                     let (roll, pitch, _) = s.orientation.euler_angles();
                     let m = hold.moment(roll, pitch, &s.w, thrust);
@@ -774,23 +799,25 @@ impl Plant {
         }
         let s0 = self.s;
         let next = match self.params.integrator {
-            Integrator::Rk4 => self.evaluate(&s0, joint_torque).and_then(|k1| {
-                let k2 = self.evaluate(&s0.advanced(&k1.rates, 0.5 * dt), joint_torque)?;
-                let k3 = self.evaluate(&s0.advanced(&k2.rates, 0.5 * dt), joint_torque)?;
-                let k4 = self.evaluate(&s0.advanced(&k3.rates, dt), joint_torque)?;
-                let mean = Rates::weighted(
-                    [&k1.rates, &k2.rates, &k3.rates, &k4.rates],
-                    [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0],
-                );
-                // The accelerometer sees the step's mean acceleration.
-                let sf = (k1.specific_force
-                    + (k2.specific_force + k3.specific_force) * 2.0
-                    + k4.specific_force)
-                    / 6.0;
-                Some((s0.advanced(&mean, dt), sf, k1.thrust))
-            }),
+            Integrator::Rk4 => self
+                .evaluate_with(&s0, joint_torque, Reuse::Kinematics)
+                .and_then(|k1| {
+                    let k2 = self.evaluate(&s0.advanced(&k1.rates, 0.5 * dt), joint_torque)?;
+                    let k3 = self.evaluate(&s0.advanced(&k2.rates, 0.5 * dt), joint_torque)?;
+                    let k4 = self.evaluate(&s0.advanced(&k3.rates, dt), joint_torque)?;
+                    let mean = Rates::weighted(
+                        [&k1.rates, &k2.rates, &k3.rates, &k4.rates],
+                        [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0],
+                    );
+                    // The accelerometer sees the step's mean acceleration.
+                    let sf = (k1.specific_force
+                        + (k2.specific_force + k3.specific_force) * 2.0
+                        + k4.specific_force)
+                        / 6.0;
+                    Some((s0.advanced(&mean, dt), sf, k1.thrust))
+                }),
             Integrator::SemiImplicitEuler => self
-                .evaluate(&s0, joint_torque)
+                .evaluate_with(&s0, joint_torque, Reuse::Kinematics)
                 .map(|k| (s0.semi_implicit(&k.rates, dt), k.specific_force, k.thrust)),
             Integrator::Leapfrog => self.leapfrog_step(&s0, joint_torque, dt),
         };
@@ -844,7 +871,12 @@ impl Plant {
         let mut sf = Vector3::zeros();
         let mut thrust = 0.0;
         for i in 0..n {
-            let k = self.evaluate_with(&s, joint_torque, i == 0)?;
+            let reuse = if i == 0 {
+                Reuse::KinematicsAndForces
+            } else {
+                Reuse::Nothing
+            };
+            let k = self.evaluate_with(&s, joint_torque, reuse)?;
             let prev = self.kick.unwrap_or_else(|| Kick::of(&k.rates, h));
             s = s.leapfrog(&k.rates, &prev, h);
             self.kick = Some(Kick::of(&k.rates, h));
@@ -983,9 +1015,9 @@ impl Plant {
         let ub = Vector6::new(s.v.x, s.v.y, s.v.z, s.w.x, s.w.y, s.w.z);
         // Generalised momentum of the body coordinates: linear momentum and angular momentum
         // about the body origin, both in body coordinates.
-        let mut h = eq.m_bb * ub;
+        let mut h = eq.m_bb() * ub;
         for leg in 0..LEGS {
-            h += eq.b[leg] * nalgebra::Vector2::new(s.qd[leg][0], s.qd[leg][1]);
+            h += eq.coupling(leg) * nalgebra::Vector2::new(s.qd[leg][0], s.qd[leg][1]);
         }
         let linear = Vector3::new(h[0], h[1], h[2]);
         let about_origin = Vector3::new(h[3], h[4], h[5]);
