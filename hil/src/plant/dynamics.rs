@@ -285,6 +285,28 @@ pub(crate) fn composite_inertia(m: &Model, legs: &[LegKin; LEGS]) -> Matrix3<f64
     i
 }
 
+/// One leg's share of the equations while its links are added.
+#[derive(Debug, Default)]
+struct LegSums {
+    /// B's rows lin.y, lin.z, ang.x per joint.
+    p: [[f64; 3]; 2],
+    /// D as d00, d01, d11.
+    d: [f64; 3],
+    /// Generalised forces of the two joints.
+    q: [f64; 2],
+    /// Bias force on the body and its moment about the body origin.
+    f: Vector3<f64>,
+    t: Vector3<f64>,
+    /// Mass moments: sum m c.y, m c.z, m c.y^2, m c.y c.z, m c.z^2.
+    my: f64,
+    mz: f64,
+    myy: f64,
+    myz: f64,
+    mzz: f64,
+    /// The links' own inertia yy, yz, zz.
+    i_links: [f64; 3],
+}
+
 /// Symmetric 3x3 as its upper triangle: 00, 01, 02, 11, 12, 22.
 type Sym3 = [f64; 6];
 
@@ -364,88 +386,89 @@ impl Equations {
     /// Jacobian columns) or x = the hip's x (positions), and the link inertia has zero xy, xz.
     #[inline]
     pub fn add_leg(&mut self, m: &Model, leg: usize, lk: &LegKin) {
-        let (w, wxv, g) = (self.w, self.w_cross_v, self.g_b);
-        let ww = w.norm_squared();
+        let mut acc = LegSums {
+            d: [m.armature, 0.0, m.armature],
+            ..LegSums::default()
+        };
+        // Written once per link with the link index a constant, so both are unrolled.
+        self.add_link::<0>(m, lk.x, &lk.links[0], &mut acc);
+        self.add_link::<1>(m, lk.x, &lk.links[1], &mut acc);
         let x = lk.x;
-        // B's rows lin.y, lin.z, ang.x per joint; D as d00, d01, d11; the leg's bias force, its
-        // moment about the body origin and its generalised forces.
-        let mut p = [[0.0; 3]; 2];
-        let mut d = [m.armature, 0.0, m.armature];
-        let mut ql = [0.0; 2];
-        let (mut f_sum, mut t_sum) = (Vector3::zeros(), Vector3::zeros());
-        // Mass moments of the leg: sum m c.y, m c.z, m c.y^2, m c.y c.z, m c.z^2, and the links'
-        // own inertia yy, yz, zz.
-        let (mut my, mut mz, mut myy, mut myz, mut mzz) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        let mut i_links = [0.0; 3];
-        for (k, link) in lk.links.iter().enumerate() {
-            let (ml, ip) = (m.mass[k], m.i_perp[k]);
-            let (cy, cz) = (link.c.y, link.c.z);
-            let (vy, vz) = (link.c_dot.y, link.c_dot.z);
-            let (mcy, mcz) = (ml * cy, ml * cz);
-            my += mcy;
-            mz += mcz;
-            myy += mcy * cy;
-            myz += mcy * cz;
-            mzz += mcz * cz;
-            let [iyy, iyz, izz] = link.inertia_yz;
-            i_links[0] += iyy;
-            i_links[1] += iyz;
-            i_links[2] += izz;
-            // Inertial acceleration of the link CoM at zero generalised acceleration:
-            // w x v + w x (w x c) + 2 w x c_dot + c_ddot_bias, with w x (w x c) = w (w.c) - c |w|^2.
-            let wc = w.x * x + w.y * cy + w.z * cz;
-            let ax = wxv.x + w.x * wc - x * ww + 2.0 * (w.y * vz - w.z * vy);
-            let ay = wxv.y + w.y * wc - cy * ww - 2.0 * w.x * vz + link.c_ddot_bias.y;
-            let az = wxv.z + w.z * wc - cz * ww + 2.0 * w.x * vy + link.c_ddot_bias.z;
-            let f = Vector3::new(ml * (g.x - ax), ml * (g.y - ay), ml * (g.z - az));
-            // The link turns about x relative to the body: w_link = w + rate x, and the link's
-            // angular acceleration at zero joint acceleration alpha = w x (rate x) =
-            // (0, w.z rate, -w.y rate). Moment n = -(I alpha + w_link x (I w_link)).
-            let r = link.rate;
-            let wlx = w.x + r;
-            let (hx, hy, hz) = (ip * wlx, iyy * w.y + iyz * w.z, iyz * w.y + izz * w.z);
-            let (al_y, al_z) = (w.z * r, -w.y * r);
-            let n = Vector3::new(
-                -(w.y * hz - w.z * hy),
-                -(iyy * al_y + iyz * al_z + w.z * hx - wlx * hz),
-                -(iyz * al_y + izz * al_z + wlx * hy - w.y * hx),
-            );
-            f_sum += f;
-            t_sum += Vector3::new(cy * f.z - cz * f.y, cz * f.x - x * f.z, x * f.y - cy * f.x) + n;
-            // Joints moving this link: the hip moves both, the knee only the lower one.
-            for j in 0..=k {
-                let jv = link.jv[j];
-                let (ly, lz) = (ml * jv.y, ml * jv.z);
-                p[j][0] += ly;
-                p[j][1] += lz;
-                p[j][2] += cy * lz - cz * ly + ip;
-                ql[j] += jv.dot3(&f) + n.x;
-            }
-            let j0 = link.jv[0];
-            d[0] += ml * j0.dot(j0) + ip;
-            if k == 1 {
-                let j1 = link.jv[1];
-                d[1] += ml * j0.dot(j1) + ip;
-                d[2] += ml * j1.dot(j1) + ip;
-            }
-        }
         // The leg's mass moments about the body origin, with c.x = x for every link.
         let m_leg = m.mass[0] + m.mass[1];
-        self.first += Vector3::new(m_leg * x, my, mz);
+        self.first += Vector3::new(m_leg * x, acc.my, acc.mz);
         let mxx = m_leg * x * x;
         let io = &mut self.i_o;
         // sum I_link + m (|c|^2 1 - c c^T)
-        io[0] += m.i_perp[0] + m.i_perp[1] + myy + mzz;
-        io[1] -= x * my;
-        io[2] -= x * mz;
-        io[3] += i_links[0] + mxx + mzz;
-        io[4] += i_links[1] - myz;
-        io[5] += i_links[2] + mxx + myy;
-        self.q_b += Vector6::new(f_sum.x, f_sum.y, f_sum.z, t_sum.x, t_sum.y, t_sum.z);
-        self.p[leg] = p;
+        io[0] += m.i_perp[0] + m.i_perp[1] + acc.myy + acc.mzz;
+        io[1] -= x * acc.my;
+        io[2] -= x * acc.mz;
+        io[3] += acc.i_links[0] + mxx + acc.mzz;
+        io[4] += acc.i_links[1] - acc.myz;
+        io[5] += acc.i_links[2] + mxx + acc.myy;
+        let (f, t) = (acc.f, acc.t);
+        self.q_b += Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z);
+        self.p[leg] = acc.p;
         self.hip_x[leg] = x;
-        self.d[leg] = d;
-        self.q_q[leg] += Vector2::new(ql[0], ql[1]);
+        self.d[leg] = acc.d;
+        self.q_q[leg] += Vector2::new(acc.q[0], acc.q[1]);
+    }
+
+    /// Link `K` (0 upper, 1 lower) of a leg at hip x `x` into the leg's sums.
+    #[inline(always)]
+    fn add_link<const K: usize>(&self, m: &Model, x: f64, link: &LinkKin, acc: &mut LegSums) {
+        let (w, wxv, g) = (self.w, self.w_cross_v, self.g_b);
+        let ww = w.norm_squared();
+        let (ml, ip) = (m.mass[K], m.i_perp[K]);
+        let (cy, cz) = (link.c.y, link.c.z);
+        let (vy, vz) = (link.c_dot.y, link.c_dot.z);
+        let (mcy, mcz) = (ml * cy, ml * cz);
+        acc.my += mcy;
+        acc.mz += mcz;
+        acc.myy += mcy * cy;
+        acc.myz += mcy * cz;
+        acc.mzz += mcz * cz;
+        let [iyy, iyz, izz] = link.inertia_yz;
+        acc.i_links[0] += iyy;
+        acc.i_links[1] += iyz;
+        acc.i_links[2] += izz;
+        // Inertial acceleration of the link CoM at zero generalised acceleration:
+        // w x v + w x (w x c) + 2 w x c_dot + c_ddot_bias, with w x (w x c) = w (w.c) - c |w|^2.
+        let wc = w.x * x + w.y * cy + w.z * cz;
+        let ax = wxv.x + w.x * wc - x * ww + 2.0 * (w.y * vz - w.z * vy);
+        let ay = wxv.y + w.y * wc - cy * ww - 2.0 * w.x * vz + link.c_ddot_bias.y;
+        let az = wxv.z + w.z * wc - cz * ww + 2.0 * w.x * vy + link.c_ddot_bias.z;
+        let f = Vector3::new(ml * (g.x - ax), ml * (g.y - ay), ml * (g.z - az));
+        // The link turns about x relative to the body: w_link = w + rate x, and the link's
+        // angular acceleration at zero joint acceleration alpha = w x (rate x) =
+        // (0, w.z rate, -w.y rate). Moment n = -(I alpha + w_link x (I w_link)).
+        let r = link.rate;
+        let wlx = w.x + r;
+        let (hx, hy, hz) = (ip * wlx, iyy * w.y + iyz * w.z, iyz * w.y + izz * w.z);
+        let (al_y, al_z) = (w.z * r, -w.y * r);
+        let n = Vector3::new(
+            -(w.y * hz - w.z * hy),
+            -(iyy * al_y + iyz * al_z + w.z * hx - wlx * hz),
+            -(iyz * al_y + izz * al_z + wlx * hy - w.y * hx),
+        );
+        acc.f += f;
+        acc.t += Vector3::new(cy * f.z - cz * f.y, cz * f.x - x * f.z, x * f.y - cy * f.x) + n;
+        // Joints moving this link: the hip moves both, the knee only the lower one.
+        for j in 0..=K {
+            let jv = link.jv[j];
+            let (ly, lz) = (ml * jv.y, ml * jv.z);
+            acc.p[j][0] += ly;
+            acc.p[j][1] += lz;
+            acc.p[j][2] += cy * lz - cz * ly + ip;
+            acc.q[j] += jv.dot3(&f) + n.x;
+        }
+        let j0 = link.jv[0];
+        acc.d[0] += ml * j0.dot(j0) + ip;
+        if K == 1 {
+            let j1 = link.jv[1];
+            acc.d[1] += ml * j0.dot(j1) + ip;
+            acc.d[2] += ml * j1.dot(j1) + ip;
+        }
     }
 
     /// The body block M_bb of the mass matrix, row-major: [m 1, -[c]x; [c]x, I_o] with c the
