@@ -137,6 +137,7 @@ impl ControlMemory {
     }
 
     /// A register's value (1 or 2 bytes, little-endian).
+    #[inline]
     pub fn get(&self, r: &Register) -> u16 {
         let a = usize::from(r.address);
         let lo = self.bytes.get(a).copied().unwrap_or(0);
@@ -148,6 +149,7 @@ impl ControlMemory {
     }
 
     /// A register's low byte (the whole value of a one-byte register).
+    #[inline]
     pub fn get_u8(&self, r: &Register) -> u8 {
         self.get(r).to_le_bytes()[0]
     }
@@ -158,6 +160,7 @@ impl ControlMemory {
     }
 
     /// Sets a register without checks (one-byte registers keep the low byte).
+    #[inline]
     pub fn set(&mut self, r: &Register, value: u16) {
         let [lo, hi] = value.to_le_bytes();
         let a = usize::from(r.address);
@@ -172,6 +175,7 @@ impl ControlMemory {
     }
 
     /// Sets a register's low byte without checks.
+    #[inline]
     pub fn set_u8(&mut self, r: &Register, value: u8) {
         if let Some(b) = self.bytes.get_mut(usize::from(r.address)) {
             *b = value;

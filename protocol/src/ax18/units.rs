@@ -40,6 +40,7 @@ pub fn ticks_to_rad(ticks: u16) -> f64 {
 /// The thesis firmware (App. C `angl2enc`) truncated with an `(int)` cast and used
 /// `pi = 3.1416`; rounding is what reproduces every register value of thesis Table 4-3
 /// (e.g. 29 deg -> 611, where truncation would give 610).
+#[inline]
 pub fn rad_to_ticks(rad: f64) -> u16 {
     ticks_from_f64(rad / RAD_PER_TICK + f64::from(TICKS_CENTER))
 }
@@ -54,6 +55,7 @@ pub fn deg_to_ticks(deg: f64) -> u16 {
     ticks_from_f64(deg / DEG_PER_TICK + f64::from(TICKS_CENTER))
 }
 
+#[inline]
 fn ticks_from_f64(t: f64) -> u16 {
     if t.is_nan() {
         return TICKS_CENTER;
@@ -114,6 +116,7 @@ pub fn decode_signed(raw: u16) -> i16 {
 
 /// A signed count to the Present Speed/Load layout (the emulator's side): magnitude clamped to
 /// 1023, bit 10 set for negative (CW).
+#[inline]
 pub fn encode_signed(value: i16) -> u16 {
     let magnitude = value.unsigned_abs().min(MAGNITUDE_MASK);
     if value < 0 {
@@ -135,10 +138,12 @@ pub fn present_speed_to_rad_s(raw: u16) -> f64 {
 
 /// An angular velocity in rad/s as a Present Speed value (the emulator's side): rounded to the
 /// nearest 0.111 rpm, magnitude clamped to 1023; NaN gives 0.
+#[inline]
 pub fn rad_s_to_present_speed(rad_s: f64) -> u16 {
     encode_signed(signed_units(rad_s_to_rpm(rad_s) / RPM_PER_SPEED_UNIT))
 }
 
+#[inline]
 fn signed_units(units: f64) -> i16 {
     if units.is_nan() {
         return 0;
@@ -154,6 +159,7 @@ pub fn load_to_fraction(raw: u16) -> f64 {
 }
 
 /// A signed fraction of the maximum torque as a Present Load value (the emulator's side).
+#[inline]
 pub fn fraction_to_load(fraction: f64) -> u16 {
     encode_signed(signed_units(fraction * f64::from(TORQUE_FULL_SCALE)))
 }
@@ -169,6 +175,7 @@ pub fn voltage_to_volts(raw: u8) -> f64 {
 }
 
 /// Volts as a voltage register value (0.1 V per count), rounded and clamped to 0..=255.
+#[inline]
 pub fn volts_to_voltage(volts: f64) -> u8 {
     byte_from_f64(volts * 10.0)
 }
@@ -179,10 +186,12 @@ pub fn temperature_to_celsius(raw: u8) -> f64 {
 }
 
 /// Degrees C as a temperature register value, rounded and clamped to 0..=255.
+#[inline]
 pub fn celsius_to_temperature(celsius: f64) -> u8 {
     byte_from_f64(celsius)
 }
 
+#[inline]
 fn byte_from_f64(v: f64) -> u8 {
     if v.is_nan() {
         return 0;
