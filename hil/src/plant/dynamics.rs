@@ -655,45 +655,76 @@ impl Equations {
 
 /// Solve `a x = b` in place for a symmetric positive definite 6x6 `a` given by its lower
 /// triangle (overwritten with the Cholesky factor L, a = L L^T); `b` becomes x. `None` if `a` is
-/// not positive definite (or not finite).
+/// not positive definite (or not finite). One call per column and row with the index a
+/// constant, so every loop has fixed bounds and is unrolled.
 #[inline]
-#[allow(clippy::needless_range_loop)]
 fn cholesky_solve(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> Option<()> {
-    for j in 0..6 {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if d.is_nan() || d <= 0.0 {
-            return None;
-        }
-        let l = d.sqrt();
-        a[j][j] = l;
-        let inv = 1.0 / l;
-        for i in j + 1..6 {
-            let mut v = a[i][j];
-            for k in 0..j {
-                v -= a[i][k] * a[j][k];
-            }
-            a[i][j] = v * inv;
-        }
-    }
+    cholesky_column::<0>(a)?;
+    cholesky_column::<1>(a)?;
+    cholesky_column::<2>(a)?;
+    cholesky_column::<3>(a)?;
+    cholesky_column::<4>(a)?;
+    cholesky_column::<5>(a)?;
     // L y = b, then L^T x = y.
-    for i in 0..6 {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= a[i][k] * b[k];
-        }
-        b[i] = v / a[i][i];
+    forward_row::<0>(a, b);
+    forward_row::<1>(a, b);
+    forward_row::<2>(a, b);
+    forward_row::<3>(a, b);
+    forward_row::<4>(a, b);
+    forward_row::<5>(a, b);
+    backward_row::<5>(a, b);
+    backward_row::<4>(a, b);
+    backward_row::<3>(a, b);
+    backward_row::<2>(a, b);
+    backward_row::<1>(a, b);
+    backward_row::<0>(a, b);
+    Some(())
+}
+
+/// Column `J` of the Cholesky factor (columns before it done).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn cholesky_column<const J: usize>(a: &mut [[f64; 6]; 6]) -> Option<()> {
+    let mut d = a[J][J];
+    for k in 0..J {
+        d -= a[J][k] * a[J][k];
     }
-    for i in (0..6).rev() {
-        let mut v = b[i];
-        for k in i + 1..6 {
-            v -= a[k][i] * b[k];
+    if d.is_nan() || d <= 0.0 {
+        return None;
+    }
+    let l = d.sqrt();
+    a[J][J] = l;
+    let inv = 1.0 / l;
+    for i in J + 1..6 {
+        let mut v = a[i][J];
+        for k in 0..J {
+            v -= a[i][k] * a[J][k];
         }
-        b[i] = v / a[i][i];
+        a[i][J] = v * inv;
     }
     Some(())
+}
+
+/// Row `I` of L y = b (rows before it done).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn forward_row<const I: usize>(a: &[[f64; 6]; 6], b: &mut [f64; 6]) {
+    let mut v = b[I];
+    for k in 0..I {
+        v -= a[I][k] * b[k];
+    }
+    b[I] = v / a[I][I];
+}
+
+/// Row `I` of L^T x = y (rows after it done).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn backward_row<const I: usize>(a: &[[f64; 6]; 6], b: &mut [f64; 6]) {
+    let mut v = b[I];
+    for k in I + 1..6 {
+        v -= a[k][I] * b[k];
+    }
+    b[I] = v / a[I][I];
 }
 
 #[cfg(test)]
