@@ -659,19 +659,14 @@ impl Equations {
 /// constant, so every loop has fixed bounds and is unrolled.
 #[inline]
 fn cholesky_solve(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> Option<()> {
-    cholesky_column::<0>(a)?;
-    cholesky_column::<1>(a)?;
-    cholesky_column::<2>(a)?;
-    cholesky_column::<3>(a)?;
-    cholesky_column::<4>(a)?;
-    cholesky_column::<5>(a)?;
-    // L y = b, then L^T x = y.
-    forward_row::<0>(a, b);
-    forward_row::<1>(a, b);
-    forward_row::<2>(a, b);
-    forward_row::<3>(a, b);
-    forward_row::<4>(a, b);
-    forward_row::<5>(a, b);
+    // Column J of L and row J of L y = b, which needs only L's rows up to J.
+    cholesky_column::<0>(a, b)?;
+    cholesky_column::<1>(a, b)?;
+    cholesky_column::<2>(a, b)?;
+    cholesky_column::<3>(a, b)?;
+    cholesky_column::<4>(a, b)?;
+    cholesky_column::<5>(a, b)?;
+    // L^T x = y, last row first.
     backward_row::<5>(a, b);
     backward_row::<4>(a, b);
     backward_row::<3>(a, b);
@@ -681,10 +676,11 @@ fn cholesky_solve(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> Option<()> {
     Some(())
 }
 
-/// Column `J` of the Cholesky factor (columns before it done).
+/// Column `J` of the Cholesky factor and row `J` of the forward substitution `L y = b`
+/// (columns and rows before it done).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn cholesky_column<const J: usize>(a: &mut [[f64; 6]; 6]) -> Option<()> {
+fn cholesky_column<const J: usize>(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> Option<()> {
     let mut d = a[J][J];
     for k in 0..J {
         d -= a[J][k] * a[J][k];
@@ -702,18 +698,12 @@ fn cholesky_column<const J: usize>(a: &mut [[f64; 6]; 6]) -> Option<()> {
         }
         a[i][J] = v * inv;
     }
-    Some(())
-}
-
-/// Row `I` of L y = b (rows before it done).
-#[inline(always)]
-#[allow(clippy::needless_range_loop)]
-fn forward_row<const I: usize>(a: &[[f64; 6]; 6], b: &mut [f64; 6]) {
-    let mut v = b[I];
-    for k in 0..I {
-        v -= a[I][k] * b[k];
+    let mut v = b[J];
+    for k in 0..J {
+        v -= a[J][k] * b[k];
     }
-    b[I] = v / a[I][I];
+    b[J] = v / l;
+    Some(())
 }
 
 /// Row `I` of L^T x = y (rows after it done).
