@@ -108,6 +108,11 @@ pub struct LandOptions {
     pub wire: Wire,
     /// Plant integrator override (the scenario's `[plant] integrator`).
     pub integrator: Option<Integrator>,
+    /// Write the configuration's EEPROM values (the angle limits) to the simulated servos where
+    /// they differ, as `run --write-eeprom` does; without it a difference refuses to start. The
+    /// simulator's servos power up with the prototype's App. C limits, so a configuration with
+    /// other limits (config/sim_planar.toml: the thesis simulation's legs) needs it.
+    pub write_eeprom: bool,
 }
 
 /// `--integrator` of `land` and `sweep`: the plant's integration scheme. Leapfrog keeps RK4's
@@ -172,6 +177,7 @@ impl Default for LandOptions {
             settle_after_lock: Duration::from_secs(1),
             wire: Wire::Ptys,
             integrator: None,
+            write_eeprom: false,
         }
     }
 }
@@ -228,6 +234,11 @@ pub struct LandSummary {
     pub com_height_m: f64,
     /// Ground truth: horizontal CoM drift from first touchdown to the end, m.
     pub horizontal_drift_m: f64,
+    /// Ground truth: horizontal displacement of the main body's origin from first touchdown to
+    /// the end, m. For the planar model that is the lateral shift of `y_B`, the coordinate
+    /// thesis 3.2 calls "the position of the CoM" (`r_cm = [y_B, z_B]`, the body's own CoM,
+    /// legs excluded), which Fig. 5-9 plots as "y-CoM position" (5.4.2).
+    pub body_shift_m: f64,
     /// Ground truth: largest foot slip from its touchdown point, m.
     pub max_foot_slip_m: f64,
     /// Ground truth: anything but the feet touched the ground (at any time of the run).
@@ -382,9 +393,10 @@ impl LandSummary {
         }
         let _ = writeln!(
             s,
-            "  truth          CoM height {:.3} m, drift {:.3} m, max foot slip {:.4} m, feet loaded {}/{n}, body contact {}",
+            "  truth          CoM height {:.3} m, drift {:.3} m (body {:.3} m), max foot slip {:.4} m, feet loaded {}/{n}, body contact {}",
             self.com_height_m,
             self.horizontal_drift_m,
+            self.body_shift_m,
             self.max_foot_slip_m,
             self.feet_loaded,
             if self.body_contact { "YES" } else { "no" }
@@ -554,6 +566,8 @@ struct SummaryObserver<'s, 'e> {
     first_touchdown: Option<f64>,
     lock_time: Option<f64>,
     drift_origin: Option<[f64; 2]>,
+    /// The body origin (world x, y) at the first touchdown: the origin of `body_shift_m`.
+    body_origin: Option<[f64; 2]>,
     /// The plant's truth at the lock: the origin of [`LandSummary::after_lock`].
     lock_truth: Option<GroundTruth>,
     last_truth: Option<GroundTruth>,
@@ -584,6 +598,7 @@ impl SummaryObserver<'_, '_> {
         self.first_touchdown = None;
         self.lock_time = None;
         self.drift_origin = None;
+        self.body_origin = None;
         self.lock_truth = None;
     }
 }
@@ -686,6 +701,7 @@ impl Observer for SummaryObserver<'_, '_> {
                     self.first_touchdown = Some(t);
                     let truth = self.sim.truth();
                     self.drift_origin = Some([truth.com_position[0], truth.com_position[1]]);
+                    self.body_origin = Some([truth.body_position[0], truth.body_position[1]]);
                 }
             }
             DaemonEvent::Controller(Event::AllDown) if self.summary.all_down_s.is_none() => {
@@ -933,6 +949,7 @@ pub async fn land_with(
         first_touchdown: None,
         lock_time: None,
         drift_origin: None,
+        body_origin: None,
         lock_truth: None,
         last_truth: None,
         extra,
@@ -943,6 +960,7 @@ pub async fn land_with(
         health,
         settle: opts.settle_after_lock,
         max_cycles,
+        write_eeprom: opts.write_eeprom,
     };
 
     let (driven, sim_task) = match served {
@@ -1028,6 +1046,10 @@ pub async fn land_with(
                 + (truth.com_position[1] - o[1]).powi(2))
             .sqrt();
         }
+        if let Some(o) = observer.body_origin {
+            summary.body_shift_m =
+                (truth.body_position[0] - o[0]).hypot(truth.body_position[1] - o[1]);
+        }
     }
     // The daemon's last hold goals may still be on their way to the simulator: read the
     // servos' goal watch once it has stopped changing (this only affects the report). Over
@@ -1078,6 +1100,8 @@ struct RunLimits {
     health: Arc<LinkHealth>,
     settle: Duration,
     max_cycles: u32,
+    /// Write differing EEPROM values at start-up ([`LandOptions::write_eeprom`]).
+    write_eeprom: bool,
 }
 
 /// Runs the daemon over a bus link and a telemetry link (split arrangement).
@@ -1095,7 +1119,13 @@ where
 {
     let mut daemon = Daemon::new(bus, telemetry, run.config, run.pacing, run.health)?;
     daemon.set_port_names(names);
-    drive(&mut daemon, observer, stop, run.settle, run.max_cycles).await
+    drive(
+        &mut daemon,
+        observer,
+        stop,
+        (run.settle, run.max_cycles, run.write_eeprom),
+    )
+    .await
 }
 
 /// Runs the daemon over one link that carries the bus inside telemetry frames.
@@ -1135,8 +1165,7 @@ async fn drive<B, T>(
     daemon: &mut Daemon<B, T>,
     observer: &mut SummaryObserver<'_, '_>,
     stop: &tokio::sync::watch::Receiver<bool>,
-    settle: Duration,
-    max_cycles: u32,
+    (settle, max_cycles, write_eeprom): (Duration, u32, bool),
 ) -> Result<(StopReason, EndState), LandError>
 where
     B: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
@@ -1145,7 +1174,7 @@ where
     if let Some(extra) = observer.extra.as_deref_mut() {
         daemon.bus_mut().set_tap(extra.bus_tap());
     }
-    let report = daemon.start(false).await?;
+    let report = daemon.start(write_eeprom).await?;
     if let Some(extra) = observer.extra.as_deref_mut() {
         extra.on_startup(&report);
     }

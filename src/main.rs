@@ -121,6 +121,11 @@ struct LandArgs {
     /// Plant integrator (default: the scenario's plant file, RK4 for the built-in sets).
     #[arg(long, value_enum)]
     integrator: Option<landing_gear::land::IntegratorArg>,
+    /// Write the configuration's EEPROM values (angle limits) to the simulated servos where they
+    /// differ, as `run --write-eeprom`; the simulator's servos start with the prototype's App. C
+    /// limits, and the planar scenarios' config/sim_planar.toml has the thesis simulation's.
+    #[arg(long)]
+    write_eeprom: bool,
     #[command(flatten)]
     mavlink: landing_gear::mavlink_link::MavlinkArgs,
     #[command(flatten)]
@@ -200,6 +205,7 @@ fn land(args: LandArgs) -> ExitCode {
             WireArg::Memory => Wire::Memory,
         },
         integrator: args.integrator.map(Into::into),
+        write_eeprom: args.write_eeprom,
     };
     let plan = match opts.plan() {
         Ok(p) => p,
@@ -403,6 +409,7 @@ fn main() -> ExitCode {
             plot: None,
             wire: WireArg::Ptys,
             integrator: None,
+            write_eeprom: false,
             mavlink: Default::default(),
             live: Default::default(),
         })

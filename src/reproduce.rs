@@ -132,6 +132,10 @@ pub enum Metric {
     TruePeakPitch,
     /// Ground-truth horizontal CoM drift from first touchdown to the end, m.
     Drift,
+    /// Ground-truth lateral shift of the main body from first touchdown to the end, m: the
+    /// planar model's `y_B`, which thesis 3.2 calls the position of the CoM (`r_cm = [y_B, z_B]`)
+    /// and Fig. 5-9 plots as "y-CoM position" (5.4.2's "final lateral CoM displacement").
+    BodyShift,
     /// Peak |roll| the daemon estimated from the IMU, deg.
     ImuPeakRoll,
     /// Lock time minus the last touchdown, s (none when it never locked).
@@ -157,6 +161,7 @@ impl Metric {
             Self::TruePeakRoll => Some(s.true_peak_roll_deg),
             Self::TruePeakPitch => Some(s.true_peak_pitch_deg),
             Self::Drift => Some(s.horizontal_drift_m),
+            Self::BodyShift => Some(s.body_shift_m),
             Self::ImuPeakRoll => Some(s.peak_roll_deg),
             Self::LockAfterLastTouchdown => match (s.locked, s.lock_s, s.all_down_s) {
                 (true, Some(lock), Some(down)) => Some(lock - down),
@@ -177,6 +182,7 @@ impl Metric {
             Self::TruePeakRoll => "peak roll (truth)",
             Self::TruePeakPitch => "peak pitch (truth)",
             Self::Drift => "CoM drift",
+            Self::BodyShift => "CoM shift (y_B)",
             Self::ImuPeakRoll => "peak roll (IMU)",
             Self::LockAfterLastTouchdown => "lock after last touchdown",
             Self::TouchdownSpread => "first to last touchdown",
@@ -198,7 +204,7 @@ impl Metric {
                     "no".to_owned()
                 }
             }
-            Self::Drift => format!("{:.1} cm", v * 100.0),
+            Self::Drift | Self::BodyShift => format!("{:.1} cm", v * 100.0),
             Self::LockAfterLastTouchdown | Self::TouchdownSpread => format!("{v:.2} s"),
             _ => format!("{v:.2} deg"),
         }
@@ -498,7 +504,7 @@ const PLANAR_STEPS: &[Check] = &[
         band: Band::Between(1.0, 2.5),
     },
     Check {
-        metric: Metric::Drift,
+        metric: Metric::BodyShift,
         thesis: "at most 2 cm",
         source: Source::Text("5.4.2"),
         band: Band::AtMost(0.02),
@@ -610,7 +616,20 @@ pub const CASES: &[Case] = &[
         controller: AttitudeLaw::Pd,
         rig: "thrust (planar)",
         checks: PLANAR_STEPS,
-        known_cause: None,
+        known_cause: Some(
+            "too level, not too tilted: the right leg, down first at 2.55 s, retracts 60 mm and \
+             the left extends 24 mm before the left foot touches at 3.15 s (seed 1, `land \
+             --scenario config/scenarios/planar_step8.toml --wire memory`, debug log), 84 mm \
+             for the 80 mm step, so the body tilts 0.72-1.06 deg (seeds 1-5). The daemon runs the lab's \
+             gains (App. C / 6.4.1, force law on FSR counts); the thesis' 1.5-2 deg came from \
+             Table 5-3's gains on forces in newtons with the controller at 1 kHz (6.2). Table \
+             5-3's roll gains per eq. 5.2 (0.05 (m/s)/deg = 2.86 (m/s)/rad, KD 0.0057 \
+             (m/s)/(rad/s), both stages in config/sim_planar.toml's [controller.pd]) with the \
+             lab's force law tip this landing (seed 1: peak 91.0, 88.7, 80.2 deg at 20, 100, 200 \
+             Hz); Table 5-3's force gains need newtons the daemon never sees. \
+             5.4.2's words \"maintained within 1.5-2 deg\" also read as a bound, which this \
+             landing meets",
+        ),
     },
     Case {
         id: "c5-planar-step11",
@@ -621,7 +640,15 @@ pub const CASES: &[Case] = &[
         controller: AttitudeLaw::Pd,
         rig: "thrust (planar)",
         checks: PLANAR_STEPS,
-        known_cause: None,
+        known_cause: Some(
+            "the force law's 20 Hz steps: the right foot, down first, is retracted in 50 ms \
+             steps that unload it every other cycle (seed 2: normal force 3.7, 4.2, 0.5, 2.8, \
+             0.0, 4.7, 1.9, 5.5, 0.0 N from 2.25 s), and the body ends 1.9-2.1 cm to the side \
+             (seeds 1-5). The same landing at 200 Hz (`land --scenario \
+             config/scenarios/planar_step11.toml --wire memory --rate 200`) shifts the body \
+             0.18-0.22 cm with peak roll 1.48 deg (seeds 1-5); thesis 6.2 says the simulations \
+             ran the controller at 1 kHz, the cases here run the firmware's 20 Hz",
+        ),
     },
     Case {
         id: "c5-planar-step14",
@@ -633,9 +660,17 @@ pub const CASES: &[Case] = &[
         rig: "thrust (planar)",
         checks: PLANAR_STEPS,
         known_cause: Some(
-            "the gear's stroke (the firmware's 125 mm, feet 0.287 m apart) cannot level a 14 cm \
-             step: at least 3.0 deg remain (tests/planar_landing.rs), so the body never enters \
-             the balanced band and the landing never locks",
+            "the stroke: the firmware's foot limits (App. C, y -0.16 .. -0.035 m) with App. C's \
+             hip limit (963 ticks on LH, 61 on RH), which stops the longer Table 5-1 leg's foot \
+             39 mm below the hip, leave 121 mm with the feet 0.287 m apart: the 14 cm step ends \
+             at 4.7 deg (seed 1) and never locks. Thesis 4.4's limits for the Table 5-1 links \
+             (foot 30 mm .. leg straight at 174.5 mm: 144.5 mm) level it (seed 1: locked, final \
+             0.23 deg, CoM 1.9 cm) but it peaks at 4.76 deg: the left leg extends at App. C's \
+             0.04 m/s and has about 35 of its 70 mm when it touches 0.85 s after the right. \
+             Those limits are not in config/sim_planar.toml: with them the 5.9 SMC slope \
+             (c5-planar-slope-smc) rolls over (54.8 deg, seed 1), where App. C's hip limit \
+             holds the uphill leg at 39 mm (`cargo test --release --test planar_landing -- \
+             --nocapture` prints both landings)",
         ),
     },
     Case {
@@ -661,7 +696,14 @@ pub const CASES: &[Case] = &[
         known_cause: Some(
             "with the 5.9 gains (lambda 0.5, W 0.1) super-twisting keeps oscillating about level \
              (the chattering 5.8 and 5.10 describe) and never stays inside the balanced band for \
-             the lock time; with the lab's gains of 6.5 it locks (README, planar model)",
+             the lock time: on seed 1 the true roll swings +-2.0-2.9 deg with a period of about \
+             0.45 s from 7 s to the end, the legs at +-45 mm/s, growing as the lift fades and the \
+             servos take the weight (`land --scenario config/scenarios/planar_slope20.toml \
+             --controller super-twisting --wire memory`, debug log). Not the loop rate: at 200 \
+             Hz none of seeds 1-5 locks either (peak 2.77-2.91 deg). Not the exponent: eq. 2.35's \
+             rho = 0.5 (5.8 tuned \"the simplified version\") instead of the firmware's 0.75 \
+             swings wider (peak 3.7-4.1 deg, the gear slides 0.19-0.22 m, no lock; seeds 1-5). \
+             With the lab's gains of 6.5 it locks (README, planar model)",
         ),
     },
     Case {
