@@ -579,9 +579,9 @@ pub const CASES: &[Case] = &[
         known_cause: Some(
             "the pitch peak is not at touchdown (under 0.5 deg until all feet are down) but when \
              the lift's fade ends (config/plant/thesis.toml `release_s` = 4 s from the first \
-             contact; seed 3: -1.94 deg at 10.55 s, all down at 7.65 s): the weight moves onto \
+             contact; seed 3: -1.52 deg at 10.55 s, all down at 7.65 s): the weight moves onto \
              the legs, the loaded servos give, and the lab's stage-2 pitch gains (6.4.1) level \
-             it again before the lock at 13.65 s. The fade's duration is not in the thesis. \
+             it again before the lock at 13.35 s. The fade's duration is not in the thesis. \
              The servos that give are the AX-18A's (a proportional compliance controller); the \
              thesis' simulations closed the joints with a PID (Table 5-4: KP 10, KI 14, KD 0.4). \
              With that PID in the three thrust scenarios (`[servos] joint_controller = \"pid\"`, \
