@@ -750,7 +750,15 @@ pub const CASES: &[Case] = &[
         controller: AttitudeLaw::Smc,
         rig: "pulley",
         checks: LAB_SLOPE_SMC,
-        known_cause: None,
+        known_cause: Some(
+            "nothing holds the lock back: inside the boundary layer SMC is a proportional law, \
+             0.1 / 0.2 = 0.5 (m/s)/rad on roll (PD's stage-2 roll gain) and 0.035 / 0.2 = 0.175 \
+             on pitch (2.3 times PD's 0.075, the pitch that delays c6-slope-pd's lock), so both \
+             angles settle within half a second of the last touchdown and the 1 s counter locks \
+             (seed 2: all down 6.70 s, pitch inside +-0.01 rad from 7.05 s, roll from 7.15 s, \
+             lock 8.10 s). The lab's 3 s means its roll took about 2 s to settle; no cause of \
+             that was found in the model",
+        ),
     },
     Case {
         id: "c6-slope-st",
