@@ -30,14 +30,14 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use landing_gear_protocol::ax18::{self, Register};
+use landing_gear_protocol::ax18::{self, reg, Register};
 use landing_gear_protocol::dxl::timing::StatusReturnLevel;
 use tokio_serial::SerialPort;
 
 pub use error::BenchError;
 pub use parse::{BaudList, IdList};
 
-use crate::bus::{Ack, BusError, DxlMaster, MasterConfig, Reply};
+use crate::bus::{Ack, BusError, Corruption, DxlMaster, MasterConfig, Reply};
 use crate::health::{HealthSnapshot, LinkHealth};
 use crate::transport::{open_serial, LinkTuning, SerialStream};
 
@@ -367,6 +367,33 @@ impl Bus {
                 .map(|r| r.map(u16::from))
         };
         r.map_err(|e| self.err(e))
+    }
+
+    /// CW and CCW Angle Limit (6-9) in one READ of four bytes. Two READs of two bytes would let a
+    /// late reply to the first (a retry under load answered twice) pass as the second's: both
+    /// come from the same ID with two data bytes. A four-byte read rejects such a straggler by
+    /// its length.
+    async fn read_angle_limits(&mut self, id: u8) -> Result<(u16, u16), BenchError> {
+        const CW: Register = reg::CW_ANGLE_LIMIT;
+        const CCW: Register = reg::CCW_ANGLE_LIMIT;
+        const _: () = assert!(CCW.address == CW.address + CW.width && CW.width == 2);
+        let r = self
+            .master
+            .read(id, CW.address, CW.width + CCW.width)
+            .await
+            .map_err(|e| self.err(e))?;
+        let b = r.value.as_slice();
+        match b {
+            [a, b, c, d] => Ok((u16::from_le_bytes([*a, *b]), u16::from_le_bytes([*c, *d]))),
+            // The master already refuses a reply of another length; kept typed all the same.
+            _ => Err(self.err(BusError::Corrupt {
+                id,
+                what: Corruption::Length {
+                    expected: 4,
+                    actual: b.len(),
+                },
+            })),
+        }
     }
 
     /// Writes a whole register (one or two bytes); `value` is already range-checked.

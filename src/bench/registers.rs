@@ -284,8 +284,7 @@ async fn check_against_servo(
         }
     }
     if r.address == reg::GOAL_POSITION.address || r.address == reg::MOVING_SPEED.address {
-        let cw = bus.read_reg(id, &reg::CW_ANGLE_LIMIT).await?.value;
-        let ccw = bus.read_reg(id, &reg::CCW_ANGLE_LIMIT).await?.value;
+        let (cw, ccw) = bus.read_angle_limits(id).await?;
         let wheel = cw == 0 && ccw == 0;
         if r.address == reg::GOAL_POSITION.address && !wheel {
             // Outside CW..CCW the servo would refuse with the angle-limit bit and not move.
@@ -303,11 +302,11 @@ async fn check_against_servo(
         }
     }
     if r.address == reg::CW_ANGLE_LIMIT.address {
-        let ccw = bus.read_reg(id, &reg::CCW_ANGLE_LIMIT).await?.value;
+        let (_, ccw) = bus.read_angle_limits(id).await?;
         check_not_inverted(id, r, value, ccw)?;
     }
     if r.address == reg::CCW_ANGLE_LIMIT.address {
-        let cw = bus.read_reg(id, &reg::CW_ANGLE_LIMIT).await?.value;
+        let (cw, _) = bus.read_angle_limits(id).await?;
         check_not_inverted(id, r, value, cw)?;
     }
     if r.address == reg::ID.address && value != i64::from(id) {
