@@ -458,4 +458,16 @@ fn the_thesis_pid_joint_obeys_torque_limit_and_torque_enable() {
     assert!(write(&mut s, reg::TORQUE_ENABLE.address, &[1]).is_empty());
     j.step(&mut s);
     assert!(s.torque().abs() < 0.05, "fresh start: {}", s.torque());
+    // A non-finite angle gives no torque and does not poison the integral.
+    s.update(f64::NAN, 0.0, DT);
+    assert_eq!(s.torque(), 0.0);
+    j.external = -0.5;
+    for _ in 0..3000 {
+        j.step(&mut s);
+    }
+    let error = units::ticks_to_rad(400) - j.angle;
+    assert!(
+        error.abs() < 1e-3,
+        "holds its load after the bad sample: {error} rad"
+    );
 }

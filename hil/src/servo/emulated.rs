@@ -688,6 +688,10 @@ impl EmulatedServo {
         limit: u16,
     ) -> (f64, bool) {
         let e = units::ticks_to_rad(0) + self.setpoint * units::RAD_PER_TICK - angle;
+        if !e.is_finite() {
+            // No torque, and an integral that a bad sample cannot poison for good.
+            return (0.0, false);
+        }
         let bound = gains.max_torque_nm * f64::from(limit) / f64::from(units::TORQUE_FULL_SCALE);
         let u = gains.kp * e + gains.ki * self.pid_integral - gains.kd * rate;
         let saturated = u.abs() >= bound;
