@@ -68,6 +68,13 @@ fn undamped_energy_gain_is_within_the_rk4_reference_bound() {
         assert!(frictionless < 1.1e-3, "{integrator:?}: {frictionless}");
         assert!(with_friction < 1.1e-3, "{integrator:?}: {with_friction}");
     }
+    // Leapfrog sub-steps the step in which the box is about to touch, not only those after it:
+    // 0.032 % here, 0.107 % when the box entered its stiff contact with a single step.
+    let mut p = lossless(Integrator::Leapfrog);
+    p.foot_contact.mu_static = 0.0;
+    p.foot_contact.mu_dynamic = 0.0;
+    let gain = energy_gain(&p);
+    assert!(gain < 5e-4, "leapfrog, frictionless: {gain}");
     // The first-order scheme does not keep it (about 5 %): the bound can fail.
     let mut p = lossless(Integrator::SemiImplicitEuler);
     p.foot_contact.mu_static = 0.0;

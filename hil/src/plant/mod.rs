@@ -17,10 +17,11 @@
 //! through a violent undamped drop at 1 ms (tested). Contact anchors and flags are updated once
 //! per step, at the new state. Leapfrog (`"leapfrog"`) is the fast option: second order (tested),
 //! one evaluation per step in flight, two sub-steps while a foot touches and four while a joint
-//! is at its end stop or the body box touches (the stiff penalty forces); its first sub-step
-//! reuses the leg kinematics and foot forces of the last commit. Through the same drop it gains
-//! no more energy than RK4 (tested, `tests/plant_integrators.rs`). Semi-implicit Euler (1
-//! evaluation per step, 1st order) is the cheapest and least accurate.
+//! is at its end stop or the body box touches or may touch within the step (the stiff penalty
+//! forces); its first sub-step reuses the leg kinematics and foot forces of the last commit.
+//! Through the same drop it gains less energy than RK4 (0.032 % against 0.108 %, tested,
+//! `tests/plant_integrators.rs`). Semi-implicit Euler (1 evaluation per step, 1st order) is the
+//! cheapest and least accurate.
 
 mod contact;
 mod dynamics;
@@ -494,6 +495,8 @@ pub struct Plant {
     /// A foot may touch down or lift off in the next step (its contact state differs at the
     /// position one step ahead).
     contact_change_ahead: bool,
+    /// The body box, clear of the terrain now, may touch it in the next step.
+    body_contact_ahead: bool,
     /// The last leapfrog half kick, `None` before the first step.
     kick: Option<Kick>,
     /// Leg kinematics at the committed state (from [`Self::commit_contacts`]).
@@ -568,6 +571,7 @@ impl Plant {
             kick: None,
             legs: [LegKin::default(); LEGS],
             contact_change_ahead: false,
+            body_contact_ahead: false,
         };
         if let Rig::Pulley(p) = &plant.rig {
             // Fixed point straight above the attachment; rope length such that it carries the
@@ -647,6 +651,18 @@ impl Plant {
                 deepest = deepest.max(pen.depth);
             }
         }
+        // The box may touch within the next step: its stiff penalty then needs the sub-steps
+        // from the step it enters (entered with fewer, hil/tests/plant_integrators.rs' undamped
+        // drop gains 0.107 % energy, not 0.032 %).
+        let reach = self.body_radius * (1.0 + s.w.norm() * 1.5 * self.params.dt)
+            + s.v.norm() * 1.5 * self.params.dt;
+        self.body_contact_ahead = !any
+            && !self.terrain.clear_of(&s.position, reach)
+            && self.body_points.iter().any(|bp| {
+                let vel = Self::point_velocity(&s, bp, &Vector3::zeros());
+                let ahead = s.position + s.orientation * bp + vel * (1.5 * self.params.dt);
+                self.terrain.penetration(&ahead).is_some()
+            });
         self.body_contact = any;
         self.crashed |= any;
         self.max_body_penetration = self.max_body_penetration.max(deepest);
@@ -840,8 +856,8 @@ impl Plant {
     }
 
     /// Number of leapfrog sub-steps for the next step from `s`: stiff penalty forces (a joint
-    /// at or about to reach its end stop, the body box touching) get [`STIFF_SUBSTEPS`], a foot
-    /// touching or about to touch [`CONTACT_SUBSTEPS`], flight one.
+    /// at or about to reach its end stop, the body box touching or about to) get
+    /// [`STIFF_SUBSTEPS`], a foot touching or about to touch [`CONTACT_SUBSTEPS`], flight one.
     fn substeps(&self, s: &State, dt: f64) -> usize {
         let stop = self.params.legs.stop_angle;
         let at_stop =
@@ -849,7 +865,7 @@ impl Plant {
                 .flatten()
                 .zip(s.qd.iter().flatten())
                 .any(|(q, qd)| q.abs() + qd.abs() * dt >= stop);
-        if at_stop || self.body_contact {
+        if at_stop || self.body_contact || self.body_contact_ahead {
             STIFF_SUBSTEPS
         } else if self.contact_change_ahead || self.feet.iter().any(|f| f.in_contact) {
             CONTACT_SUBSTEPS
