@@ -769,7 +769,29 @@ pub const CASES: &[Case] = &[
         controller: AttitudeLaw::SuperTwisting,
         rig: "pulley",
         checks: LAB_SLOPE_ST,
-        known_cause: None,
+        known_cause: Some(
+            "the peak is set by the stage-1 leg motions, not by the attitude law: on every seed it \
+             is 0.3-0.5 s after the first touchdown (LB 5.90 s, peak 6.20-6.40 s, all down \
+             6.70-6.75 s), while App. C's `landing()` extends the untouched downhill legs at its \
+             fixed 0.002 m per cycle and the force law retracts the uphill ones (seed 1: LF 40 mm \
+             from 6.20 to 6.65 s); the law only adds to the touched legs, at most 13 mm/s (PD \
+             17). With lambda = W = 0 on both axes (no levelling at all) the stage-1 peak is \
+             2.38-3.17 deg (seeds 1-5), so no gain, sign or unit of eq. 2.35 reaches 4 deg. The \
+             law matches App. C `STSMC` (6.5's lambda 0.1 and W 0.005 roll, 0.025 and 0.0003 \
+             pitch; |e|^0.75; the integral W sgn(e) per second; no bound or boundary layer; \
+             cleared by `resetvalues`; from the first touchdown, one gain set for both stages). \
+             Tried, none in the band: App. C's listed c1 0.2, c2 0 (2.54-2.90 deg), eq. 2.35's \
+             rho 0.5 (2.55-2.62), 5.8's Method-2 W 0.011 / 0.0006 (2.25-3.02), the firmware's \
+             force law (`ForceConfig::firmware`: 1.82-1.95), touched legs allowed to extend as \
+             the firmware let them (2.88-3.04; PD 2.74-3.10, SMC 2.78-2.97). The IMU reads \
+             0.9-1.1 deg under the plant's truth (3.26-3.79 deg, inside the band): the body rocks \
+             at the force law's 20 Hz steps (seed 1: roll rate +16, -2, -30, +20 deg/s on the \
+             samples from 6.15 s), which App. C's 0.5 pre-filters and 50 ms samples smooth \
+             (without the pre-filters, a diagnostic: 2.75-3.49 deg). Ours is above PD on four \
+             seeds (+0.05 to +0.52 deg), not by the lab's 1 deg: here the three laws barely \
+             differ before the peak (`land --scenario slope20 --controller super-twisting --wire \
+             memory --seed N --json`, stage by stage with LANDING_GEAR_LOG=debug)",
+        ),
     },
     Case {
         id: "c6-steps-pd",
