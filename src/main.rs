@@ -161,9 +161,32 @@ impl From<ControllerArg> for AttitudeLaw {
     }
 }
 
+/// Environment variables that set the log filter, the first one set (and not empty) wins:
+/// ours, then the Rust convention.
+const LOG_FILTER_VARS: [&str; 2] = ["LANDING_GEAR_LOG", "RUST_LOG"];
+
+/// The log filter from [`LOG_FILTER_VARS`], else `warn` (where every fault is said). A filter
+/// that does not parse is said on stderr and `warn` is used: a typo must not silence the faults.
 fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("LANDING_GEAR_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let set = LOG_FILTER_VARS.iter().find_map(|var| {
+        std::env::var(var)
+            .ok()
+            .filter(|v| !v.is_empty())
+            .map(|v| (*var, v))
+    });
+    let filter = match set {
+        None => tracing_subscriber::EnvFilter::new("warn"),
+        Some((var, value)) => match tracing_subscriber::EnvFilter::try_new(&value) {
+            Ok(filter) => filter,
+            Err(e) => {
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "landing-gear: {var}={value:?} is not a log filter ({e}); logging at \"warn\""
+                );
+                tracing_subscriber::EnvFilter::new("warn")
+            }
+        },
+    };
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
