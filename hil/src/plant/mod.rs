@@ -432,15 +432,19 @@ impl State {
         s
     }
 
+    /// Every component is finite. `x * 0` is 0 for a finite `x` and NaN for an infinite or NaN
+    /// one, so one sum of them tells (it cannot overflow); the chained iterators it replaces
+    /// cost 2.7 % of a step (callgrind).
     fn is_finite(&self) -> bool {
-        self.position
-            .iter()
-            .chain(self.v.iter())
-            .chain(self.w.iter())
-            .chain(self.orientation.coords.iter())
-            .chain(self.q.iter().flatten())
-            .chain(self.qd.iter().flatten())
-            .all(|x| x.is_finite())
+        let zeros = |v: &[f64]| v.iter().map(|x| x * 0.0).sum::<f64>();
+        let joints = |a: &[[f64; 2]; LEGS]| a.iter().map(|j| j[0] * 0.0 + j[1] * 0.0).sum::<f64>();
+        let total = zeros(self.position.as_slice())
+            + zeros(self.v.as_slice())
+            + zeros(self.w.as_slice())
+            + zeros(self.orientation.coords.as_slice())
+            + joints(&self.q)
+            + joints(&self.qd);
+        total == 0.0
     }
 }
 
@@ -1116,6 +1120,43 @@ impl Plant {
             rope_tension: self.rig_state.tension,
             thrust: self.rig_state.thrust,
             diverged: self.diverged,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> State {
+        State {
+            time: 0.0,
+            position: Vector3::new(0.1, -0.2, 0.3),
+            orientation: UnitQuaternion::from_euler_angles(0.1, -0.05, 0.2),
+            v: Vector3::new(-1e3, 2.0, 0.0),
+            w: Vector3::new(0.0, -3.0, 1e300),
+            q: [[1.0, -1.0]; LEGS],
+            qd: [[-1e300, 5.0]; LEGS],
+        }
+    }
+
+    #[test]
+    fn a_state_is_finite_unless_one_component_is_infinite_or_nan() {
+        // Large finite values of both signs are finite (their sum would overflow).
+        assert!(state().is_finite());
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut s = state();
+            s.qd[3][1] = bad;
+            assert!(!s.is_finite(), "qd {bad}");
+            let mut s = state();
+            s.position.y = bad;
+            assert!(!s.is_finite(), "position {bad}");
+            let mut s = state();
+            s.w.x = bad;
+            assert!(!s.is_finite(), "w {bad}");
+            let mut s = state();
+            s.q[0][0] = bad;
+            assert!(!s.is_finite(), "q {bad}");
         }
     }
 }
