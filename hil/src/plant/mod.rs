@@ -1133,8 +1133,8 @@ mod tests {
             time: 0.0,
             position: Vector3::new(0.1, -0.2, 0.3),
             orientation: UnitQuaternion::from_euler_angles(0.1, -0.05, 0.2),
-            v: Vector3::new(-1e3, 2.0, 0.0),
-            w: Vector3::new(0.0, -3.0, 1e300),
+            v: Vector3::new(1.5e308, 2.0, 0.0),
+            w: Vector3::new(0.0, -3.0, 1.5e308),
             q: [[1.0, -1.0]; LEGS],
             qd: [[-1e300, 5.0]; LEGS],
         }
@@ -1142,7 +1142,7 @@ mod tests {
 
     #[test]
     fn a_state_is_finite_unless_one_component_is_infinite_or_nan() {
-        // Large finite values of both signs are finite (their sum would overflow).
+        // Large finite values are finite, though a plain sum of them would overflow.
         assert!(state().is_finite());
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let mut s = state();
