@@ -69,7 +69,7 @@ fn undamped_energy_gain_is_within_the_rk4_reference_bound() {
         assert!(with_friction < 1.1e-3, "{integrator:?}: {with_friction}");
     }
     // Leapfrog sub-steps the step in which the box is about to touch, not only those after it:
-    // 0.032 % here, 0.107 % when the box entered its stiff contact with a single step.
+    // 0.032 % here, 0.107 % when the step it entered in had only the foot-contact sub-steps.
     let mut p = lossless(Integrator::Leapfrog);
     p.foot_contact.mu_static = 0.0;
     p.foot_contact.mu_dynamic = 0.0;
