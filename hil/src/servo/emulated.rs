@@ -687,7 +687,9 @@ impl EmulatedServo {
         dt: f64,
         limit: u16,
     ) -> (f64, bool) {
-        let e = units::ticks_to_rad(0) + self.setpoint * units::RAD_PER_TICK - angle;
+        // The profile's set-point is in (fractional) ticks about the centre tick.
+        let centre_rad = f64::from(units::TICKS_CENTER) * units::RAD_PER_TICK;
+        let e = self.setpoint * units::RAD_PER_TICK - centre_rad - angle;
         if !e.is_finite() {
             // No torque, and an integral that a bad sample cannot poison for good.
             return (0.0, false);
@@ -761,18 +763,22 @@ impl EmulatedServo {
 
     /// Writes [`Self::present_values`] into `mem`.
     fn write_present(&self, mem: &mut ControlMemory) {
-        for (r, v) in self.present_values() {
-            mem.set(r, v);
-        }
+        set_all(mem, self.present_values());
     }
 
     /// Brings the present values in the table up to the model state (see `present_stale`).
     fn sync_present(&mut self) {
         if self.present_stale {
-            for (r, v) in self.present_values() {
-                self.mem.set(r, v);
-            }
+            let values = self.present_values();
+            set_all(&mut self.mem, values);
             self.present_stale = false;
         }
+    }
+}
+
+/// Sets each register of `values` in `mem`.
+fn set_all<const N: usize>(mem: &mut ControlMemory, values: [(&'static Register, u16); N]) {
+    for (r, v) in values {
+        mem.set(r, v);
     }
 }
