@@ -40,11 +40,8 @@ fn bench_cycle(
     return_delay_us: u32,
     usb_latency_ms: Option<u32>,
 ) {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    // As `run` does.
+    let rt = landing_gear::land::ports_runtime().expect("runtime");
     let scenario = Scenario::builtin("flat").expect("scenario");
     let board = VirtualBoard::new(&scenario, Arrangement::Split, 1).expect("board");
     let serve = ServeConfig {

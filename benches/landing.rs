@@ -20,10 +20,8 @@ fn landing(c: &mut Criterion, wire: Wire) {
         Wire::Memory => tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build(),
-        Wire::Ptys => tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build(),
+        // As `land` does.
+        Wire::Ptys => landing_gear::land::ports_runtime(),
     }
     .expect("runtime");
     let plan = LandOptions {

@@ -123,7 +123,8 @@ pub struct LandOptions {
 pub enum IntegratorArg {
     /// Classical RK4 at 1 ms (the reference; the plant files' default).
     Rk4,
-    /// Leapfrog with contact sub-steps: about twice the landings per second.
+    /// Leapfrog with contact sub-steps (one evaluation a step in flight, two in foot contact;
+    /// RK4 four): landings about 1.5x as fast (the README's Benchmarks table).
     Leapfrog,
 }
 
@@ -160,6 +161,19 @@ pub fn memory_runtime(realtime: bool) -> std::io::Result<tokio::runtime::Runtime
         builder.start_paused(true);
     }
     builder.build()
+}
+
+/// The runtime the daemon runs on over serial ports (`run`, `land --wire ptys`, the bench
+/// tools): one thread, which both polls the ports and runs the control loop. With worker threads
+/// and the loop in `block_on` on the main thread, each reply's readiness came to a worker, which
+/// then woke the main thread: a thread hand-off per bus transaction (about 100 us of a 6.3 ms
+/// cycle at Return Delay 500 us, `cargo bench --bench daemon_cycle -- ptys`). The recorder, the
+/// live view and MAVLink run on their own threads and the simulator of `land` on its own, so
+/// nothing else competes for this one.
+pub fn ports_runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
 }
 
 impl Default for LandOptions {

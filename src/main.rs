@@ -194,10 +194,7 @@ fn init_tracing() {
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime, std::io::Error> {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
+    landing_gear::land::ports_runtime()
 }
 
 /// Exit code when the async runtime cannot be built (threads or file descriptors exhausted).

@@ -898,10 +898,7 @@ fn land_recorded(plan: &LandPlan, mcap: &Path, case: &str) -> Result<LandSummary
         if slot.is_none() {
             let rt = match plan.options.wire {
                 Wire::Memory => crate::land::memory_runtime(false),
-                Wire::Ptys => tokio::runtime::Builder::new_multi_thread()
-                    .worker_threads(2)
-                    .enable_all()
-                    .build(),
+                Wire::Ptys => crate::land::ports_runtime(),
             }
             .map_err(|e| ReproduceError::System(format!("runtime: {e}")))?;
             *slot = Some(rt);
@@ -1082,7 +1079,8 @@ pub fn run_cases(
             )))
         }
         (Some(j), _) => j,
-        // Each pty landing already runs the simulator's thread and two runtime workers.
+        // Each pty landing already runs two threads (the simulator's and the daemon's), both
+        // latency-bound on the ptys.
         (None, Wire::Ptys) => 1,
         (None, Wire::Memory) => cores.min(MAX_JOBS),
     };

@@ -43,12 +43,9 @@ fn faulty_landing(
     }
     .plan()
     .expect("plan");
-    // As `land` does: two workers for ptys, one thread for the memory wire's tasks.
+    // As `land` does.
     let rt = match wire {
-        Wire::Ptys => tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build(),
+        Wire::Ptys => landing_gear::land::ports_runtime(),
         Wire::Memory => landing_gear::land::memory_runtime(false),
     }
     .expect("runtime");
@@ -193,4 +190,15 @@ fn faulty_lockstep_over_memory_is_decided_by_virtual_time_alone() {
             loaded.to_text()
         );
     }
+}
+
+/// The serial ports' runtime polls the ports on the thread that runs the control loop: with
+/// worker threads each reply's readiness would first wake a worker, which then woke the loop.
+#[test]
+fn the_ports_runtime_runs_the_loop_on_the_thread_that_polls_the_ports() {
+    let rt = landing_gear::land::ports_runtime().expect("runtime");
+    assert_eq!(
+        rt.handle().runtime_flavor(),
+        tokio::runtime::RuntimeFlavor::CurrentThread
+    );
 }

@@ -16,11 +16,8 @@ use landing_gear::record::{
 };
 
 fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
+    // As `replay` does.
+    landing_gear::land::ports_runtime().unwrap()
 }
 
 fn scratch_dir(name: &str) -> PathBuf {

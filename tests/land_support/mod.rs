@@ -10,11 +10,14 @@ pub fn land_with(
     observer: Option<&mut dyn landing_gear::daemon::Observer>,
 ) -> LandSummary {
     let plan = opts.plan().expect("plan");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    // As `land` does.
+    let rt = match plan.options.wire {
+        landing_gear::land::Wire::Ptys => landing_gear::land::ports_runtime(),
+        landing_gear::land::Wire::Memory => {
+            landing_gear::land::memory_runtime(plan.options.realtime)
+        }
+    }
+    .expect("runtime");
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     rt.block_on(land(&plan, observer, &stop_rx))
         .expect("landing ran")
