@@ -22,7 +22,7 @@ use landing_gear::land::DEFAULT_SIM_CONFIG;
 use landing_gear::transport::open_serial;
 use landing_gear_hil::board::VirtualBoard;
 use landing_gear_hil::scenario::Scenario;
-use landing_gear_hil::serve::{start_memory, start_pty, PtyLinks, ServeConfig};
+use landing_gear_hil::serve::{start_memory, start_pty, Lateness, PtyLinks, ServeConfig};
 use landing_gear_protocol::link::{Arrangement, Pacing};
 
 /// Which wire the daemon and the simulator meet on.
@@ -76,7 +76,8 @@ fn bench_cycle(
             let (Some(bus), Some(tel)) = (host.bus, host.telemetry) else {
                 panic!("split links expected");
             };
-            measure(c, &rt, &name, bus, tel, &config, return_delay_us);
+            let late = || sim.counters().bus_reply_lateness;
+            measure(c, &rt, &name, bus, tel, &config, return_delay_us, &late);
             drop(sim);
         }
         BenchWire::Ptys => {
@@ -91,14 +92,16 @@ fn bench_cycle(
                 };
                 (open(&ports.bus), open(&ports.telemetry))
             });
-            measure(c, &rt, &name, bus, tel, &config, return_delay_us);
+            let late = || sim.counters().bus_reply_lateness;
+            measure(c, &rt, &name, bus, tel, &config, return_delay_us, &late);
             drop(sim);
         }
     }
 }
 
 /// Starts the daemon on `bus` and `tel`, sets the servos' Return Delay Time and measures one
-/// cycle.
+/// cycle; then prints the simulator's share of it, from `late` (its bus-reply lateness so far).
+#[allow(clippy::too_many_arguments, clippy::print_stdout)]
 fn measure<B, T>(
     c: &mut Criterion,
     rt: &tokio::runtime::Runtime,
@@ -107,6 +110,7 @@ fn measure<B, T>(
     tel: T,
     config: &DaemonConfig,
     return_delay_us: u32,
+    late: &dyn Fn() -> Lateness,
 ) where
     B: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
     T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
@@ -138,9 +142,30 @@ fn measure<B, T>(
         tokio::time::sleep(Duration::from_millis(100)).await;
     });
     let mut observer = NoObserver;
+    let before = late();
+    let mut cycles = 0u64;
     c.bench_function(name, |b| {
-        b.iter(|| rt.block_on(daemon.cycle(&mut observer)).expect("cycle"))
+        b.iter(|| {
+            cycles += 1;
+            rt.block_on(daemon.cycle(&mut observer)).expect("cycle")
+        })
     });
+    // Criterion may have skipped this bench (a filter): nothing to say then.
+    let l = late().since(&before);
+    if cycles > 0 && l.count > 0 {
+        let edge = |q| {
+            l.quantile_upper_us(q)
+                .map_or("-".to_owned(), |u| format!("< {u} us"))
+        };
+        println!(
+            "{name}: the simulator's share, bus replies begun after their due time: p50 {}, p99 {}, mean {:.1} us, {:.0} us a cycle ({} replies, {cycles} cycles)",
+            edge(0.5),
+            edge(0.99),
+            l.mean_us(),
+            l.sum_us as f64 / cycles as f64,
+            l.count,
+        );
+    }
 }
 
 fn cycles(c: &mut Criterion) {

@@ -329,3 +329,62 @@ fn memory_links_serve_the_async_transport_seam() {
     });
     assert_eq!(sim.shutdown().unwrap(), SimExit::Stopped);
 }
+
+/// The simulator's own share of a bus cycle: every reply sent under bus timing in real time has
+/// its lateness recorded (how long after the timing model's time the write began), none in
+/// lockstep, where no reply has a due time on the wall clock.
+#[test]
+fn each_timed_bus_reply_has_its_lateness_recorded() {
+    for (pacing, expected) in [(Pacing::Realtime, 5), (Pacing::Lockstep, 0)] {
+        let config = ServeConfig {
+            pacing,
+            bus_timing: true,
+            ..ServeConfig::default()
+        };
+        let (sim, mut host) = start_memory(ScriptBoard::new(Arrangement::Split), &config).unwrap();
+        let bus = host.bus.as_mut().unwrap();
+        for _ in 0..5 {
+            bus.write_all(&[0xFF, 0xFF, 0x01, 0x02]).unwrap();
+            read_exact(bus, REQUEST_LEN);
+        }
+        let late = sim.counters().bus_reply_lateness;
+        assert_eq!(late.count, expected, "{pacing:?}");
+        assert_eq!(late.bins.iter().sum::<u64>(), expected, "{pacing:?}");
+        assert!(late.sum_us >= late.max_us, "{late:?}");
+    }
+}
+
+#[test]
+fn lateness_quantiles_are_the_upper_edges_of_their_power_of_two_bins() {
+    use landing_gear_hil::serve::{Lateness, LATENESS_BINS};
+    let mut l = Lateness::default();
+    assert_eq!(l.quantile_upper_us(0.5), None);
+    assert_eq!(l.mean_us(), 0.0);
+    // 0 us, then 1, 2-3, 4-7, ... : 90 delays of 5 us, 9 of 100 us, one of 10 s.
+    for _ in 0..90 {
+        l.record(5);
+    }
+    let first = l;
+    for _ in 0..9 {
+        l.record(100);
+    }
+    l.record(10_000_000);
+    assert_eq!(l.count, 100);
+    assert_eq!(l.bins[3], 90); // [4, 8)
+    assert_eq!(l.bins[7], 9); // [64, 128)
+    assert_eq!(l.bins[LATENESS_BINS - 1], 1); // from 2^14 us on
+    assert_eq!(l.quantile_upper_us(0.5), Some(8));
+    assert_eq!(l.quantile_upper_us(0.9), Some(8));
+    assert_eq!(l.quantile_upper_us(0.95), Some(128));
+    assert_eq!(l.quantile_upper_us(1.0), Some(10_000_000));
+    assert_eq!(l.max_us, 10_000_000);
+    assert!((l.mean_us() - (450.0 + 900.0 + 1e7) / 100.0).abs() < 1e-9);
+    let later = l.since(&first);
+    assert_eq!(later.count, 10);
+    assert_eq!(later.bins[3], 0);
+    assert_eq!(later.quantile_upper_us(0.5), Some(128));
+    let mut zero = Lateness::default();
+    zero.record(0);
+    assert_eq!(zero.bins[0], 1);
+    assert_eq!(zero.quantile_upper_us(0.5), Some(1));
+}

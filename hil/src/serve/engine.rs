@@ -247,6 +247,9 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         let mut b = lock_board(&board);
         // Faults due now apply before the input is heard.
         self.apply_due_faults(&mut *b);
+        // What fell due goes out first: reading the input costs a read per link, and a reply
+        // due now would wait for them (bus timing: the simulator's share of every transaction).
+        self.deliver_all(now)?;
         self.pump_input(&mut *b, Channel::Host, now)?;
         if self.bus.is_some() {
             self.pump_input(&mut *b, Channel::Bus, now)?;
@@ -450,21 +453,34 @@ impl<B: ServedBoard, W: Wire> Engine<B, W> {
         }
         self.tx.clear();
         let tx = &mut self.tx;
+        // When the first of the bytes taken now fell due.
+        let mut due = None;
         if let Some(path) = match ch {
             Channel::Host => Some(&mut self.host),
             Channel::Bus => self.bus.as_mut(),
         } {
+            due = path.outbound.next_due_us();
             path.outbound.take_due(now, tx);
         }
         if self.tx.is_empty() {
             return Ok(());
         }
+        // Measured when the write begins: the write itself is the pty's, as the hop to the host.
+        let late = (self.bus_timing && ch == Channel::Bus)
+            .then(|| due.map(|d| self.wall_us().saturating_sub(d)))
+            .flatten();
         let taken = self.wire.write(ch, &self.tx)?;
         let lost = self.tx.len() - taken;
-        self.count(ch, |c| {
-            c.sent += taken as u64;
-            c.overflowed += lost as u64;
-        });
+        let mut c = self.counters.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(late) = late {
+            c.bus_reply_lateness.record(late);
+        }
+        let c = match ch {
+            Channel::Host => &mut c.host,
+            Channel::Bus => &mut c.bus,
+        };
+        c.sent += taken as u64;
+        c.overflowed += lost as u64;
         Ok(())
     }
 

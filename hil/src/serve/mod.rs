@@ -261,6 +261,78 @@ pub struct LinkCounters {
     pub host: DirectionCounters,
     /// The bus link (split).
     pub bus: DirectionCounters,
+    /// With bus timing in real time: how late the serving loop began writing each bus reply
+    /// after the time the timing model gave it (the simulator's own share of a bus cycle).
+    pub bus_reply_lateness: Lateness,
+}
+
+/// Bins of [`Lateness`]: bin 0 holds 0 us, bin k (1..) holds [2^(k-1), 2^k) us, the last
+/// everything from 2^(LATENESS_BINS-2) us on.
+pub const LATENESS_BINS: usize = 16;
+
+/// A histogram of delays in µs on power-of-two bins (fixed size: recording never allocates).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Lateness {
+    /// Delays recorded.
+    pub count: u64,
+    /// Their sum, µs.
+    pub sum_us: u64,
+    /// The largest, µs.
+    pub max_us: u64,
+    /// Counts per bin (see [`LATENESS_BINS`]).
+    pub bins: [u64; LATENESS_BINS],
+}
+
+impl Lateness {
+    /// Records one delay.
+    pub fn record(&mut self, us: u64) {
+        let bin = (u64::BITS - us.leading_zeros()) as usize;
+        self.bins[bin.min(LATENESS_BINS - 1)] += 1;
+        self.count += 1;
+        self.sum_us = self.sum_us.saturating_add(us);
+        self.max_us = self.max_us.max(us);
+    }
+
+    /// What was recorded since `earlier` (a copy taken from the same counter).
+    pub fn since(&self, earlier: &Lateness) -> Lateness {
+        Lateness {
+            count: self.count - earlier.count.min(self.count),
+            sum_us: self.sum_us.saturating_sub(earlier.sum_us),
+            // The maximum of the interval is not kept; the whole run's is an upper bound.
+            max_us: self.max_us,
+            bins: std::array::from_fn(|k| self.bins[k].saturating_sub(earlier.bins[k])),
+        }
+    }
+
+    /// Mean delay, µs (0 when nothing was recorded).
+    pub fn mean_us(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum_us as f64 / self.count as f64
+        }
+    }
+
+    /// Upper edge (µs) of the bin that holds quantile `q` (0..=1): the delay at `q` is below it.
+    /// `None` when nothing was recorded.
+    pub fn quantile_upper_us(&self, q: f64) -> Option<u64> {
+        if self.count == 0 {
+            return None;
+        }
+        let rank = ((q.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (k, &n) in self.bins.iter().enumerate() {
+            seen += n;
+            if seen >= rank {
+                return Some(if k == LATENESS_BINS - 1 {
+                    self.max_us
+                } else {
+                    1u64 << k
+                });
+            }
+        }
+        Some(self.max_us)
+    }
 }
 
 /// Why a simulator stopped.

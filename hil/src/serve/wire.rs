@@ -127,6 +127,10 @@ impl Wire for PtyWire {
             // A precise wake-up sleeps until shortly before its time and polls the rest: a
             // timed ppoll wakes 50-100 µs late, as long as a whole reply takes at 1 Mbps.
             let remaining = deadline.map(|d| d.saturating_duration_since(Instant::now()));
+            if precise && remaining.is_some_and(|r| r.is_zero()) {
+                // Due now: the pass that follows sends it before it reads any input.
+                break;
+            }
             let slice = match remaining {
                 Some(r) if precise => r.saturating_sub(super::memory::SPIN_BELOW),
                 other => other.unwrap_or(EXCLUSIVE_SWEEP),
