@@ -168,7 +168,55 @@ fn measure<B, T>(
     }
 }
 
+/// The anchor of the ptys cases: one round trip of 8 bytes each way through a raw kernel pty,
+/// an echo thread on the master (blocking `poll`, as the simulator's loop waits) and a blocking
+/// client on the slave, no protocol and no runtime on either side. Eight of these (one per
+/// read) plus the wire time bound any pty client's cycle from below.
+fn pty_round_trip(c: &mut Criterion) {
+    use std::io::{Read, Write};
+    use std::os::fd::AsRawFd;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    let pty = landing_gear_hil::serve::Pty::open(None).expect("pty");
+    let mut client = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(pty.path())
+        .expect("open the pty's slave");
+    let stop = Arc::new(AtomicBool::new(false));
+    let echo = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 64];
+            while !stop.load(Ordering::Relaxed) {
+                let mut fd = libc::pollfd {
+                    fd: pty.as_raw_fd(),
+                    events: libc::POLLIN,
+                    revents: 0,
+                };
+                // SAFETY: one valid pollfd, the master that `pty` keeps open.
+                if unsafe { libc::poll(&mut fd, 1, 50) } <= 0 {
+                    continue;
+                }
+                let n = pty.read(&mut buf).expect("read the master");
+                pty.write(&buf[..n]).expect("write the master");
+            }
+        })
+    };
+    let request = [0xFFu8, 0xFF, 0x01, 0x04, 0x02, 0x24, 0x02, 0xD2];
+    let mut reply = [0u8; 8];
+    c.bench_function("pty round trip, 8 bytes each way (the ptys' floor)", |b| {
+        b.iter(|| {
+            client.write_all(&request).expect("write the slave");
+            client.read_exact(&mut reply).expect("read the slave");
+        })
+    });
+    stop.store(true, Ordering::Relaxed);
+    echo.join().expect("echo thread");
+}
+
 fn cycles(c: &mut Criterion) {
+    pty_round_trip(c);
     bench_cycle(c, BenchWire::Memory, 500, None);
     bench_cycle(c, BenchWire::Memory, 0, None);
     bench_cycle(c, BenchWire::Ptys, 500, None);

@@ -43,7 +43,7 @@ echo "== landings: cargo bench --bench landing"
 cargo bench -q --bench landing 2>&1 | tee "$tmp/landing.log" | grep -E "^land|time:" || true
 
 echo "== daemon cycle: cargo bench --bench daemon_cycle"
-cargo bench -q --bench daemon_cycle 2>&1 | tee "$tmp/cycle.log" | grep -E "^daemon|time:" || true
+cargo bench -q --bench daemon_cycle 2>&1 | tee "$tmp/cycle.log" | grep -E "^daemon|^pty|time:" || true
 
 echo "== the Python SDK on the simulator's pty: benches/dxl_sdk_cycle.py"
 sdk500="n/a"; sdk0="n/a"
@@ -82,6 +82,11 @@ land_pty=$(crit "$tmp/landing.log" "land slope20 pd, wire Ptys")
 cyc() { crit "$tmp/cycle.log" "daemon cycle, bus timing, return delay $1"; }
 m500=$(cyc "500 us"); m0=$(cyc "0 us"); p500=$(cyc "500 us, ptys"); p0=$(cyc "0 us, ptys")
 u16=$(cyc "500 us, USB latency timer 16 ms"); u1=$(cyc "500 us, USB latency timer 1 ms")
+rtt=$(crit "$tmp/cycle.log" "pty round trip, 8 bytes each way (the ptys' floor)")
+# Any pty client's ceiling: the wire time, one pty round trip per read, half of one for the
+# SYNC_WRITE (it has no reply).
+pty_ceiling() { awk -v w="$1" -v r="$rtt" 'BEGIN { if (r == "") print "n/a"; else printf "%.0f", 1 / (w + 8.5 * r) }'; }
+share() { awk -v rdt="$1" 'index($0, "return delay " rdt " us, ptys: the simulator") { for (k = 1; k <= NF; k++) if ($k == "cycle") print $(k - 3) }' "$tmp/cycle.log"; }
 lat=$(awk '/frame to first SYNC_WRITE/ { print $7, $10 }' "$tmp/latency.log")
 jit=$(awk '/cycle-start jitter/ { print $4, $7 }' "$tmp/latency.log")
 
@@ -95,8 +100,10 @@ awk -v c="$land_cpu" -v l="$land_leap" -v p="$land_pty" 'BEGIN {
   printf "| one land, slope20 PD, memory (CPU, RK4 / leapfrog) / ptys (wall) | %.1f / %.1f ms / %.0f ms | - | memory: 10 ms (100/s) |\n", c * 1e3, l * 1e3, p * 1e3 }'
 printf '| sweep landings/s, 1 / 2 jobs (RK4; leapfrog) | %s / %s; %s / %s | - | 200 on 2 cores |\n' \
   "${sw_r1:-n/a}" "${sw_r2:-n/a}" "${sw_l1:-n/a}" "${sw_l2:-n/a}"
-printf '| daemon cycle, RDT 0, memory / ptys | %s / %s Hz | wire: 625 Hz | 500 Hz |\n' "$(hz "$m0")" "$(hz "$p0")"
-printf '| daemon cycle, RDT 500 us, memory / ptys | %s / %s Hz | wire: 178 Hz | 165 Hz |\n' "$(hz "$m500")" "$(hz "$p500")"
+printf '| daemon cycle, RDT 0, memory / ptys | %s / %s Hz | wire: 625 Hz; wire + pty round trips: %s Hz | 500 Hz |\n' "$(hz "$m0")" "$(hz "$p0")" "$(pty_ceiling 0.0016)"
+printf '| daemon cycle, RDT 500 us, memory / ptys | %s / %s Hz | wire: 178 Hz; wire + pty round trips: %s Hz | 165 Hz |\n' "$(hz "$m500")" "$(hz "$p500")" "$(pty_ceiling 0.0056)"
+awk -v r="$rtt" 'BEGIN { if (r != "") printf "| pty round trip, 8 bytes each way (echo thread, no protocol) | %.1f us | - | - |\n", r * 1e6 }'
+printf '| the simulator'"'"'s share of a ptys cycle (bus replies begun late), RDT 500 / 0 | %s / %s us a cycle | - | - |\n' "$(share 500)" "$(share 0)"
 printf '| Python dynamixel-sdk on the same pty, RDT 500 / 0 | %s / %s cycles/s | (the peer to beat) | - |\n' "$sdk500" "$sdk0"
 printf '| daemon cycle, RDT 500, USB latency timer 16 / 1 ms | %s / %s Hz | - | - |\n' "$(hz "$u16")" "$(hz "$u1")"
 printf '| frame to first SYNC_WRITE byte, ptys, p50 / p99 | %s us | - | p99 <= 200 us |\n' "${lat/ / \/ }"
