@@ -315,6 +315,11 @@ pub fn run_sim_with(
         SimExit::ScenarioEnded => "scenario-ended",
         SimExit::Stopped => "interrupted",
     };
+    if plan.serve.bus_timing {
+        // The simulator's own share of every bus transaction a client timed against it.
+        let late = sim.counters().bus_reply_lateness;
+        writeln!(out, "bus-reply-lateness: {late}").map_err(SimError::Output)?;
+    }
     if let Some(l) = live {
         let stats = l.finish();
         writeln!(out, "live-published: {}", stats.published)

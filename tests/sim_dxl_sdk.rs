@@ -108,6 +108,10 @@ fn robotis_python_sdk_drives_the_simulated_servos() {
     let code = sim.join().unwrap();
     assert!(code.is_ok(), "sim failed: {code:?}");
     assert_eq!(out.value("end").as_deref(), Some("interrupted"));
+    // Every reply the SDK waited for went out under bus timing, its lateness counted.
+    let late = out.value("bus-reply-lateness").unwrap();
+    let replies: u64 = late.split(',').next().unwrap().parse().unwrap();
+    assert!(replies > 0 && late.contains("p99 < "), "{late}");
     assert!(
         std::fs::symlink_metadata(&link).is_err(),
         "bus symlink left behind"

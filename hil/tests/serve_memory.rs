@@ -376,7 +376,12 @@ fn lateness_quantiles_are_the_upper_edges_of_their_power_of_two_bins() {
     assert_eq!(l.quantile_upper_us(0.5), Some(8));
     assert_eq!(l.quantile_upper_us(0.9), Some(8));
     assert_eq!(l.quantile_upper_us(0.95), Some(128));
-    assert_eq!(l.quantile_upper_us(1.0), Some(10_000_000));
+    assert_eq!(l.quantile_upper_us(1.0), Some(10_000_001));
+    assert_eq!(
+        l.to_string(),
+        "100, p50 < 8 us, p99 < 128 us, mean 100013.5 us, max 10000000 us"
+    );
+    assert_eq!(Lateness::default().to_string(), "0");
     assert_eq!(l.max_us, 10_000_000);
     assert!((l.mean_us() - (450.0 + 900.0 + 1e7) / 100.0).abs() < 1e-9);
     let later = l.since(&first);

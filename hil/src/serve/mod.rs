@@ -325,13 +325,32 @@ impl Lateness {
             seen += n;
             if seen >= rank {
                 return Some(if k == LATENESS_BINS - 1 {
-                    self.max_us
+                    // The open last bin: bounded by the largest delay seen.
+                    self.max_us.saturating_add(1)
                 } else {
                     1u64 << k
                 });
             }
         }
-        Some(self.max_us)
+        Some(self.max_us.saturating_add(1))
+    }
+}
+
+impl std::fmt::Display for Lateness {
+    /// `N, p50 < A us, p99 < B us, mean C us, max D us` (the quantiles as their bins' upper
+    /// edges), or `0` when nothing was recorded.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.count)?;
+        if let (Some(p50), Some(p99)) = (self.quantile_upper_us(0.5), self.quantile_upper_us(0.99))
+        {
+            write!(
+                f,
+                ", p50 < {p50} us, p99 < {p99} us, mean {:.1} us, max {} us",
+                self.mean_us(),
+                self.max_us
+            )?;
+        }
+        Ok(())
     }
 }
 
