@@ -312,7 +312,7 @@ pub struct SweepArgs {
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
     /// Plant integrator (default: the scenario's plant file, RK4 for the built-in sets);
-    /// leapfrog lands about 1.5x as fast (the README's Benchmarks table).
+    /// leapfrog sweeps about 1.7x as fast (the README's Benchmarks table).
     #[arg(long, value_enum)]
     pub integrator: Option<IntegratorArg>,
 }
