@@ -176,6 +176,15 @@ pub fn ports_runtime() -> std::io::Result<tokio::runtime::Runtime> {
         .build()
 }
 
+/// The runtime `land` builds for a landing over `wire`: [`ports_runtime`] or
+/// [`memory_runtime`] (paused in lockstep unless `realtime`).
+pub fn landing_runtime(wire: Wire, realtime: bool) -> std::io::Result<tokio::runtime::Runtime> {
+    match wire {
+        Wire::Ptys => ports_runtime(),
+        Wire::Memory => memory_runtime(realtime),
+    }
+}
+
 impl Default for LandOptions {
     fn default() -> Self {
         Self {

@@ -240,10 +240,7 @@ fn land(args: LandArgs) -> ExitCode {
     }
     // Over memory the simulator is a task: one thread runs it and the daemon, so a lockstep
     // hand-off is a task switch, not a wake-up of another thread.
-    let rt = match plan.options.wire {
-        Wire::Ptys => runtime(),
-        Wire::Memory => landing_gear::land::memory_runtime(plan.options.realtime),
-    };
+    let rt = landing_gear::land::landing_runtime(plan.options.wire, plan.options.realtime);
     let rt = match rt {
         Ok(rt) => rt,
         Err(e) => {

@@ -896,11 +896,9 @@ fn land_recorded(plan: &LandPlan, mcap: &Path, case: &str) -> Result<LandSummary
     RUNTIME.with(|cell| {
         let mut slot = cell.borrow_mut();
         if slot.is_none() {
-            let rt = match plan.options.wire {
-                Wire::Memory => crate::land::memory_runtime(false),
-                Wire::Ptys => crate::land::ports_runtime(),
-            }
-            .map_err(|e| ReproduceError::System(format!("runtime: {e}")))?;
+            // Lockstep always: over memory on the paused clock.
+            let rt = crate::land::landing_runtime(plan.options.wire, false)
+                .map_err(|e| ReproduceError::System(format!("runtime: {e}")))?;
             *slot = Some(rt);
         }
         let Some(rt) = slot.as_ref() else {

@@ -44,11 +44,7 @@ fn faulty_landing(
     .plan()
     .expect("plan");
     // As `land` does.
-    let rt = match wire {
-        Wire::Ptys => landing_gear::land::ports_runtime(),
-        Wire::Memory => landing_gear::land::memory_runtime(false),
-    }
-    .expect("runtime");
+    let rt = landing_gear::land::landing_runtime(wire, false).expect("runtime");
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     rt.block_on(land(&plan, None, &stop_rx))
         .expect("landing ran")

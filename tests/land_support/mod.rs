@@ -11,13 +11,8 @@ pub fn land_with(
 ) -> LandSummary {
     let plan = opts.plan().expect("plan");
     // As `land` does.
-    let rt = match plan.options.wire {
-        landing_gear::land::Wire::Ptys => landing_gear::land::ports_runtime(),
-        landing_gear::land::Wire::Memory => {
-            landing_gear::land::memory_runtime(plan.options.realtime)
-        }
-    }
-    .expect("runtime");
+    let rt = landing_gear::land::landing_runtime(plan.options.wire, plan.options.realtime)
+        .expect("runtime");
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     rt.block_on(land(&plan, observer, &stop_rx))
         .expect("landing ran")
