@@ -472,19 +472,24 @@ impl FaultyLink {
     /// They become due at `at_us + latency_us`, never before bytes sent earlier.
     pub fn send(&mut self, at_us: u64, data: &[u8]) {
         let before = self.bytes.len();
-        for &b in data {
-            self.stats.offered += 1;
-            if self.drop > 0.0 && self.rng.gen_bool(self.drop) {
-                self.stats.dropped += 1;
-                continue;
+        self.stats.offered += data.len() as u64;
+        if self.drop > 0.0 || self.corrupt > 0.0 {
+            for &b in data {
+                if self.drop > 0.0 && self.rng.gen_bool(self.drop) {
+                    self.stats.dropped += 1;
+                    continue;
+                }
+                if self.corrupt > 0.0 && self.rng.gen_bool(self.corrupt) {
+                    self.stats.corrupted += 1;
+                    let flip: u8 = self.rng.gen_range(1..=255);
+                    self.bytes.push_back(b ^ flip);
+                } else {
+                    self.bytes.push_back(b);
+                }
             }
-            if self.corrupt > 0.0 && self.rng.gen_bool(self.corrupt) {
-                self.stats.corrupted += 1;
-                let flip: u8 = self.rng.gen_range(1..=255);
-                self.bytes.push_back(b ^ flip);
-            } else {
-                self.bytes.push_back(b);
-            }
+        } else {
+            // A clean link draws nothing from the RNG: the bytes go in as one copy.
+            self.bytes.extend(data);
         }
         let added = self.bytes.len() - before;
         if added == 0 {
@@ -514,7 +519,13 @@ impl FaultyLink {
                 break;
             }
             self.runs.pop_front();
-            out.extend(self.bytes.drain(..len));
+            // Whole slices rather than byte by byte: the runs never cover more than `bytes`.
+            let len = len.min(self.bytes.len());
+            let (front, back) = self.bytes.as_slices();
+            let split = len.min(front.len());
+            out.extend_from_slice(front.get(..split).unwrap_or_default());
+            out.extend_from_slice(back.get(..len - split).unwrap_or_default());
+            self.bytes.drain(..len);
             self.stats.delivered += len as u64;
         }
     }

@@ -28,6 +28,32 @@ fn clean_link_passes_every_byte_unchanged() {
     assert_eq!(link.stats().delivered, 10_000);
 }
 
+/// Sends and takes interleaved so the delay line's ring wraps: what comes out is what went in,
+/// in order, and a run is taken only once it is due.
+#[test]
+fn clean_link_keeps_order_across_partial_takes() {
+    let mut link = FaultyLink::new(&FaultConfig::default(), 1, 0);
+    let data = pattern(3_000);
+    let mut out = Vec::new();
+    let mut sent = 0;
+    for (k, chunk) in data.chunks(37).enumerate() {
+        let at = k as u64 * 10;
+        link.send(at, chunk);
+        sent += chunk.len();
+        // Every third round takes what is due 20 us back: some runs stay behind.
+        if k % 3 == 2 {
+            link.take_due(at - 20, &mut out);
+            assert!(out.len() < sent);
+            assert_eq!(out, data[..out.len()]);
+        }
+    }
+    link.take_due(u64::MAX, &mut out);
+    assert_eq!(out, data);
+    assert_eq!(link.pending(), 0);
+    assert_eq!(link.stats().offered, 3_000);
+    assert_eq!(link.stats().delivered, 3_000);
+}
+
 #[test]
 fn drop_one_drops_everything() {
     let config = FaultConfig::from_spec("drop=1.0").unwrap();
