@@ -1,6 +1,7 @@
 //! Whole landings per second: `land` on slope20 with PD (lockstep, default seed), over the
-//! in-memory wire on one current-thread runtime (simulator and daemon as tasks on one core) and,
-//! for comparison, over ptys (the simulator's own thread, a two-worker runtime as `land` uses).
+//! in-memory wire on one current-thread runtime with the paused clock (simulator and daemon as
+//! tasks on one core) and, for comparison, over ptys (the simulator on its own thread, the daemon
+//! on one current-thread runtime); both runtimes are `land`'s own (`land::landing_runtime`).
 //!
 //! Reported as time per landing; landings per second = 1 / that. The memory wire is also
 //! reported in CPU time of the one thread that runs it (`cpu`): on a machine shared with other
@@ -16,14 +17,8 @@ use landing_gear::land::{land, LandOptions, Wire};
 use landing_gear_hil::plant::Integrator;
 
 fn landing(c: &mut Criterion, wire: Wire) {
-    let rt = match wire {
-        Wire::Memory => tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build(),
-        // As `land` does.
-        Wire::Ptys => landing_gear::land::ports_runtime(),
-    }
-    .expect("runtime");
+    // As `land` does: over memory in lockstep on the paused clock.
+    let rt = landing_gear::land::landing_runtime(wire, false).expect("runtime");
     let plan = LandOptions {
         scenario: "slope20".to_owned(),
         controller: Some(AttitudeLaw::Pd),
